@@ -125,6 +125,7 @@ def main() -> int:
     if not (ROOT / ".venv-bench" / "bin" / "python").is_file():
         print("error: .venv-bench missing (run `make bench-env`)", file=sys.stderr)
         return 2
+    load_before = os.getloadavg()[0]
     variants = _variants()
     samples: dict[str, list[dict[str, Any]]] = {v.label: [] for v in variants}
     scores: dict[str, Any] = {}
@@ -182,8 +183,10 @@ def main() -> int:
         "- floor: median of 100 bare `session.run` calls at the same input, in the same process after its "
         "run; in-loop session.run: median of the `session.run` calls inside the frame loop; steady: median "
         "per-frame time (decode + detect + track) after 10 warm-up frames",
-        "- the machine's 2 cores were shared with other engineers' jobs during the run (load average "
-        f"{os.getloadavg()[0]:.1f} at the end): absolute times swing between runs; compare ratios",
+        f"- load average (1 min) {load_before:.1f} before the run and {os.getloadavg()[0]:.1f} at its end "
+        "(the benchmark's own processes keep about 2 busy; more means other jobs shared the 2 cores): "
+        "absolute "
+        "times swing between runs; compare ratios",
         "",
         "| variant | MOTA | IDF1 | HOTA | IDsw | FPS | steady ms/frame | session.run floor ms "
         "| steady / floor | in-loop session.run ms | steady / in-loop run | whole process s | peak RSS MiB |",
@@ -214,7 +217,33 @@ def main() -> int:
             for a, b in zip(samples[labels[2]], samples[labels[3]], strict=True)
         ]
     )
+    process_ratio_edge = _med(
+        [
+            float(s["process_s"]) * 1000.0 / float(s["frames"]) / float(s["session_floor_ms"])
+            for s in samples[labels[2]]
+        ]
+    )
+    m_default, m_edge = scores[labels[0]], scores[labels[2]]
+    edge_ratio = ratio(labels[2])
+    rss = max(med(labels[0], "peak_rss_mb"), med(labels[2], "peak_rss_mb"))
+
+    def met(ok: bool) -> str:
+        return "yes" if ok else "**no**"
+
     lines += [
+        "",
+        "| target (issue 2) | measured | met |",
+        "|---|---|---|",
+        f"| default: MOTA >= 82, IDF1 >= 80 | {m_default[0]:.2f} / {m_default[1]:.2f} "
+        f"| {met(m_default[0] >= 82 and m_default[1] >= 80)} |",
+        f"| default: at least as fast as the plain script (FPS ratio) | {fps_ratio_default:.2f}x "
+        f"| {met(fps_ratio_default >= 1.0)} |",
+        f"| edge: MOTA >= 80, IDF1 >= 75 | {m_edge[0]:.2f} / {m_edge[1]:.2f} "
+        f"| {met(m_edge[0] >= 80 and m_edge[1] >= 75)} |",
+        f"| edge: steady per-frame <= 1.3x bare session.run | {edge_ratio:.2f}x | {met(edge_ratio <= 1.3)} |",
+        f"| edge: whole process per frame <= 1.4x bare session.run | {process_ratio_edge:.2f}x "
+        f"| {met(process_ratio_edge <= 1.4)} |",
+        f"| detector process peak RSS < 300 MiB | {rss:.0f} MiB | {met(rss < 300)} |",
         "",
         f"- ours / plain FPS at the default input ({labels[1].split(', ')[1]}): {fps_ratio_default:.2f}x "
         "(median of per-run ratios)",

@@ -27,6 +27,7 @@ import numpy as np
 
 from campus_tracker.core.errors import TrackerError
 from campus_tracker.motio import iter_split, read_seqinfo
+from campus_tracker.scene_args import check_single_or_split
 
 #: TrackEval's key for the combination over all sequences.
 COMBINED = "COMBINED_SEQ"
@@ -223,12 +224,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
-    single = (args.gt, args.seqinfo, args.res)
-    if args.mot_dir is not None:
-        if args.res_dir is None or any(v is not None for v in single):
-            parser.error("--mot-dir needs --res-dir and excludes --gt/--seqinfo/--res")
-    elif any(v is None for v in single) or args.res_dir is not None:
-        parser.error("give --gt, --seqinfo and --res (or --mot-dir with --res-dir)")
+    check_single_or_split(parser, args, ("gt", "seqinfo", "res"), ("mot_dir", "res_dir"))
 
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)

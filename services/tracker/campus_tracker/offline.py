@@ -12,7 +12,7 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +29,7 @@ from campus_tracker.motio import (
     read_seqinfo,
     write_results,
 )
-from campus_tracker.scene_args import add_scene_args
+from campus_tracker.scene_args import add_scene_args, check_single_or_split
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,20 +114,24 @@ def track_sequence(
     return SequenceResult(result.name, result.frames, result.ids, result.boxes_xywh, result.scores, n, loop_s)
 
 
-def load_config(path: Path | None) -> TrackerConfig:
-    """Defaults, or a JSON object of :class:`TrackerConfig` fields (unknown fields are rejected)."""
-    if path is None:
-        return TrackerConfig()
-    try:
-        values = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise TrackerError(f"{path}: cannot read tracker config JSON ({exc})") from exc
-    if not isinstance(values, dict):
-        raise TrackerError(f"{path}: tracker config must be a JSON object of TrackerConfig fields")
+def load_config(path: Path | None, base: Mapping[str, object] | None = None) -> TrackerConfig:
+    """``TrackerConfig`` defaults with ``base`` on top, then the fields of a JSON object file (if given).
+
+    Unknown fields and bad values are rejected with the file's name in the message.
+    """
+    values: dict[str, object] = dict(base or {})
+    if path is not None:
+        try:
+            loaded = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise TrackerError(f"{path}: cannot read tracker config JSON ({exc})") from exc
+        if not isinstance(loaded, dict):
+            raise TrackerError(f"{path}: tracker config must be a JSON object of TrackerConfig fields")
+        values.update(loaded)
     try:
         return TrackerConfig.from_mapping(values)
     except TrackerError as exc:
-        raise TrackerError(f"{path}: {exc}") from exc
+        raise TrackerError(f"{path}: {exc}" if path is not None else str(exc)) from exc
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -161,12 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
-    single = (args.det, args.seqinfo, args.out)
-    if args.mot_dir is not None:
-        if args.out_dir is None or any(v is not None for v in single):
-            parser.error("--mot-dir needs --out-dir and excludes --det/--seqinfo/--out")
-    elif any(v is None for v in single) or args.out_dir is not None:
-        parser.error("give --det, --seqinfo and --out (or --mot-dir with --out-dir)")
+    check_single_or_split(parser, args, ("det", "seqinfo", "out"), ("mot_dir", "out_dir"))
     try:
         config = load_config(args.config)
         if args.mot_dir is not None:

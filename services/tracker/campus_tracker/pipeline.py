@@ -37,6 +37,7 @@ from campus_detector.offline import parse_hw, parse_wh, resolve_model
 from campus_tracker.core import ByteTracker, IdAllocator, TrackerConfig, TrackerStep
 from campus_tracker.core.errors import TrackerError
 from campus_tracker.motio import read_seqinfo, write_results
+from campus_tracker.offline import load_config
 from campus_tracker.scene_args import add_scene_args
 
 #: Default model input (height, width): PETS09's native 576x768, so the frame is not resampled.
@@ -366,19 +367,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def tracker_config_with(path: Path | None) -> TrackerConfig:
     """The pipeline's tracker settings, with the fields of a JSON file (if given) on top."""
-    if path is None:
-        return pipeline_tracker_config()
     try:
-        values = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise PipelineError(f"{path}: cannot read tracker config JSON ({exc})") from exc
-    if not isinstance(values, dict):
-        raise PipelineError(f"{path}: tracker config must be a JSON object of TrackerConfig fields")
-    merged = {**PIPELINE_TRACKER_OVERRIDES, **values}
-    try:
-        return TrackerConfig.from_mapping(merged)
+        return load_config(path, PIPELINE_TRACKER_OVERRIDES)
     except TrackerError as exc:
-        raise PipelineError(f"{path}: {exc}") from exc
+        raise PipelineError(str(exc)) from exc
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -2,35 +2,23 @@
 
 from __future__ import annotations
 
-import importlib.util
 import socket
 import ssl
-import sys
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 
+from tests.support.scripts import load_script
 from tests.support.servers import _chown_tree, _Server, find_binary, free_port
 
 REPO = Path(__file__).resolve().parents[3]
 CAMERAS = ("cam1", "cam2")
 
 
-def _load(name: str, path: Path) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-mqtt_auth = _load("mqtt_auth", REPO / "deploy" / "mosquitto" / "mqtt_auth.py")
-init_secrets = _load("campus_init_secrets", REPO / "deploy" / "compose" / "init_secrets.py")
+mqtt_auth = load_script("mqtt_auth", "deploy/mosquitto/mqtt_auth.py")
+init_secrets = load_script("campus_init_secrets", "deploy/compose/init_secrets.py")
 
 
 class DeployedMosquitto(_Server):

@@ -3,13 +3,12 @@ and never overwrites one."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
+
+from tests.support.scripts import load_script
 
 pytestmark = pytest.mark.integration
 
@@ -19,17 +18,7 @@ ENV_EXAMPLE = REPO / "deploy" / "compose" / ".env.example"
 OPERATOR_SECRETS = {"camera_source_cam1"}
 
 
-def _load(name: str, path: Path) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-init_secrets = _load("campus_init_secrets", REPO / "deploy" / "compose" / "init_secrets.py")
+init_secrets = load_script("campus_init_secrets", "deploy/compose/init_secrets.py")
 
 
 def openssl(*args: str) -> str:

@@ -3,30 +3,17 @@
 from __future__ import annotations
 
 import datetime as dt
-import importlib.util
-import sys
-from pathlib import Path
-from types import ModuleType
 
 import pytest
 from campus_shared.runtime import ServiceSettings
 from campus_shared.schemas.v1 import StatusMessage
 
-REPO = Path(__file__).resolve().parents[3]
+from tests.support.scripts import load_script
+
 NOW = dt.datetime(2026, 12, 14, 5, 0, tzinfo=dt.UTC)
 
 
-def _load(name: str, path: Path) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-health = _load("campus_healthcheck", REPO / "deploy" / "docker" / "healthcheck.py")
+health = load_script("campus_healthcheck", "deploy/docker/healthcheck.py")
 
 
 def _status(state: str, age_s: float, heartbeat_s: float | None = 10.0) -> StatusMessage:

@@ -4,27 +4,13 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[3]
+from tests.support.scripts import load_script
 
-
-def _load(name: str, path: Path) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-auth = _load("mqtt_auth", REPO / "deploy" / "mosquitto" / "mqtt_auth.py")
+auth = load_script("mqtt_auth", "deploy/mosquitto/mqtt_auth.py")
 
 
 def _template() -> dict[str, tuple[str, ...]]:

@@ -123,6 +123,9 @@ class TrackerSettings(_Strict):
     )
     proximity_thresh: NonNegative | None = Field(None, description="IoU cost above: no appearance help")
     ema_alpha: Fraction | None = Field(None, description="EMA weight of a track's old embedding")
+    appearance_veto_thresh: Fraction | None = Field(
+        None, description="cosine distance / 2 above: a track and a detection never match (1: off)"
+    )
 
     def overrides(self) -> dict[str, float | bool | str]:
         """The fields set to a value (the rest take the tracker's defaults)."""

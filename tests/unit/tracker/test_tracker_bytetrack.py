@@ -230,6 +230,50 @@ def test_embeddings_hook_accepts_embeddings_and_checks_dimensions() -> None:
         tracker.update(np.array([box(100, 200)]), np.array([0.9]), embeddings=np.ones((1, 4)))
 
 
+def _handover_ids(config: TrackerConfig, second: npt.NDArray[np.float64]) -> tuple[int, set[int]]:
+    """Person A walks right for 10 frames (embedding ``e_a``); then A is gone and a detection with
+    embedding ``second`` continues exactly where A's box was going (someone stepping into A's place).
+    Returns A's id and the ids the second detection got."""
+    tracker = ByteTracker(config, FPS)
+    e_a = np.array([[1.0, 0.0, 0.0, 0.0]])
+    for t in range(10):
+        step = tracker.update(np.array([box(100 + 5 * t, 200)]), np.array([0.9]), embeddings=e_a)
+    a_id = int(step.track_ids[0])
+    later: set[int] = set()
+    for t in range(10, 20):
+        step = tracker.update(np.array([box(100 + 5 * t, 200)]), np.array([0.9]), embeddings=second[None, :])
+        later |= set(step.track_ids.tolist())
+    return a_id, later
+
+
+@pytest.mark.parametrize(
+    ("veto", "second", "takes_over"),
+    [
+        (0.2, [0.0, 1.0, 0.0, 0.0], False),  # someone else (cosine 0): never gets A's id
+        (1.0, [0.0, 1.0, 0.0, 0.0], True),  # veto off: IoU alone hands A's track over
+        (0.2, [0.9, 0.436, 0.0, 0.0], True),  # the same person, a little changed (cosine 0.9): kept
+        (0.2, [0.0, 0.0, 0.0, 0.0], True),  # no embedding for the detection: the veto cannot act
+    ],
+)
+def test_appearance_veto_stops_a_track_changing_hands(
+    veto: float, second: list[float], takes_over: bool
+) -> None:
+    a_id, later = _handover_ids(TrackerConfig(appearance_veto_thresh=veto), np.array(second))
+    assert later, "the second detection is tracked"
+    assert (a_id in later) is takes_over
+    if not takes_over:
+        assert len(later) == 1  # one new track, no flip-flop between the two ids
+
+
+def test_appearance_veto_is_on_by_default_and_needs_embeddings() -> None:
+    assert TrackerConfig().appearance_veto_thresh < 1.0
+    assert TrackerConfig().uses_embeddings
+    assert not TrackerConfig(appearance_veto_thresh=1.0).uses_embeddings
+    assert TrackerConfig(appearance_veto_thresh=1.0, appearance_weight=0.5).uses_embeddings
+    with pytest.raises(TrackerConfigError, match="appearance_veto_thresh"):
+        TrackerConfig(appearance_veto_thresh=1.5)
+
+
 @pytest.mark.parametrize(
     ("boxes", "scores", "kwargs", "message"),
     [

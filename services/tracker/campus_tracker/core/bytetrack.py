@@ -42,6 +42,8 @@ _NCOL = 25
 
 #: Embedding rows with a norm below this count as "no embedding".
 _EMB_MIN_NORM = 1e-6
+#: Cost of a pair the appearance veto forbids (above every gate, which are at most 1).
+_VETO_COST = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,20 +179,11 @@ class ByteTracker:
                 )
         return boxes, sc, w, e
 
-    def _appearance_cost(
-        self,
-        cost: FloatArray,
-        track_rows: npt.NDArray[np.intp],
-        det_rows: npt.NDArray[np.intp],
-        det_emb: FloatArray,
-    ) -> FloatArray:
-        """Blend the cosine distance into the motion cost (BoT-SORT-style gating); a documented hook.
-
-        Where both have an embedding, the distance is below ``appearance_thresh`` and the motion cost below
-        ``proximity_thresh``, the cost becomes ``min(cost, (1 - w) cost + w d)`` with ``d`` the cosine
-        distance / 2 in [0, 1] and ``w = appearance_weight``; elsewhere the motion cost is kept.
-        """
-        cfg = self.config
+    def _embedding_distance(
+        self, track_rows: npt.NDArray[np.intp], det_rows: npt.NDArray[np.intp], det_emb: FloatArray
+    ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """``(T, D)`` cosine distance / 2 in [0, 1] between the tracks' EMAs and the detections' embeddings,
+        and where both sides have one."""
         assert self._emb is not None
         t_emb = self._emb[track_rows]
         d_emb = det_emb[det_rows]
@@ -198,11 +191,33 @@ class ByteTracker:
         d_norm = np.linalg.norm(d_emb, axis=1, keepdims=True)
         t_n = t_emb / np.maximum(t_norm, _EMB_MIN_NORM)
         d_n = d_emb / np.maximum(d_norm, _EMB_MIN_NORM)
-        emb_cost = np.clip(1.0 - t_n @ d_n.T, 0.0, 2.0) / 2.0
-        usable = (t_norm > _EMB_MIN_NORM) & (d_norm > _EMB_MIN_NORM).T
-        usable &= (emb_cost <= cfg.appearance_thresh) & (cost <= cfg.proximity_thresh)
-        blended = (1.0 - cfg.appearance_weight) * cost + cfg.appearance_weight * emb_cost
-        return np.where(usable, np.minimum(blended, cost), cost)
+        dist = np.clip(1.0 - t_n @ d_n.T, 0.0, 2.0) / 2.0
+        return dist, (t_norm > _EMB_MIN_NORM) & (d_norm > _EMB_MIN_NORM).T
+
+    def _appearance_cost(
+        self,
+        cost: FloatArray,
+        track_rows: npt.NDArray[np.intp],
+        det_rows: npt.NDArray[np.intp],
+        det_emb: FloatArray,
+    ) -> FloatArray:
+        """Blend the cosine distance into the motion cost (BoT-SORT-style gating), then apply the veto.
+
+        Where both have an embedding, the distance is below ``appearance_thresh`` and the motion cost below
+        ``proximity_thresh``, the cost becomes ``min(cost, (1 - w) cost + w d)`` with ``d`` the cosine
+        distance / 2 in [0, 1] and ``w = appearance_weight``; elsewhere the motion cost is kept. Where both
+        have an embedding and ``d`` exceeds ``appearance_veto_thresh``, the pair cannot match at all.
+        """
+        cfg = self.config
+        emb_cost, both = self._embedding_distance(track_rows, det_rows, det_emb)
+        out = cost
+        if cfg.appearance_weight > 0.0:
+            usable = both & (emb_cost <= cfg.appearance_thresh) & (cost <= cfg.proximity_thresh)
+            blended = (1.0 - cfg.appearance_weight) * cost + cfg.appearance_weight * emb_cost
+            out = np.where(usable, np.minimum(blended, cost), cost)
+        if cfg.appearance_veto_thresh < 1.0:
+            out = np.where(both & (emb_cost > cfg.appearance_veto_thresh), _VETO_COST, out)
+        return out
 
     def update(
         self,
@@ -219,8 +234,9 @@ class ByteTracker:
             scores: (N,) detector confidences in [0, 1].
             warp: optional (2,3) affine mapping the previous frame's pixels to this frame's (camera motion);
                 applied to every Kalman state after prediction, before association.
-            embeddings: optional (N,D) appearance embeddings (any scale; cosine is used). Only used when
-                ``config.appearance_weight > 0``; tracks keep an EMA of their matched detections' ones.
+            embeddings: optional (N,D) appearance embeddings (any scale; cosine is used; zero rows: none).
+                Only used when ``config.uses_embeddings`` (an appearance weight or veto is set); tracks keep
+                an EMA of their matched detections' ones.
 
         Returns:
             The confirmed tracks matched in this frame, with the ids started and ended in it.
@@ -250,6 +266,8 @@ class ByteTracker:
         matched_det = np.empty(n_trk, dtype=np.intp)
         matched_det.fill(-1)
         fuse = cfg.fuse_score
+        # The appearance veto also guards the low-score and tentative stages (the blend is stage 1's only).
+        veto = emb is not None and self._emb is not None and cfg.appearance_veto_thresh < 1.0
 
         # Stage 1: confirmed (tracked + lost) tracks against high-score detections.
         is_new = status == _NEW
@@ -260,7 +278,7 @@ class ByteTracker:
             if hi_idx.size != n_det:
                 iou1 = iou1[:, hi_idx]
             cost1 = 1.0 - (iou1 * scores_a[hi_idx] if fuse else iou1)
-            if emb is not None and cfg.appearance_weight > 0.0 and self._emb is not None:
+            if emb is not None and cfg.uses_embeddings and self._emb is not None:
                 cost1 = self._appearance_cost(cost1, pool, hi_idx, emb)
             a1 = assign(cost1, cfg.match_thresh)
             if a1.rows.size:
@@ -274,14 +292,20 @@ class ByteTracker:
         if lo_idx.size and pool.size:
             rem = ((matched_det < 0) & (status == _TRACKED)).nonzero()[0]
             if rem.size:
-                a2 = assign(1.0 - iou_all[rem][:, lo_idx], cfg.low_match_thresh)
+                cost2 = 1.0 - iou_all[rem][:, lo_idx]
+                if veto:
+                    cost2 = self._appearance_cost(cost2, rem, lo_idx, emb)  # type: ignore[arg-type]
+                a2 = assign(cost2, cfg.low_match_thresh)
                 matched_det[rem[a2.rows]] = lo_idx[a2.cols]
 
         # Stage 3: tentative tracks against the high detections left over.
         if left_hi.size and pool.size != n_trk:
             tentative = is_new.nonzero()[0]
             iou3 = iou_all[tentative][:, left_hi]
-            a3 = assign(1.0 - (iou3 * scores_a[left_hi] if fuse else iou3), cfg.unconfirmed_match_thresh)
+            cost3 = 1.0 - (iou3 * scores_a[left_hi] if fuse else iou3)
+            if veto:
+                cost3 = self._appearance_cost(cost3, tentative, left_hi, emb)  # type: ignore[arg-type]
+            a3 = assign(cost3, cfg.unconfirmed_match_thresh)
             if a3.rows.size:
                 took = left_hi[a3.cols]
                 matched_det[tentative[a3.rows]] = took

@@ -218,7 +218,7 @@ class CameraTracker:
         is_person = classes == PERSON_CLASS
         is_object = np.isin(classes, CARRIED_CLASSES)
         person_emb = self._person_embeddings(msg, is_person)
-        use_emb = person_emb is not None and self._people.config.appearance_weight > 0.0
+        use_emb = person_emb is not None and self._people.config.uses_embeddings
         people = self._people.update(
             boxes_px[is_person], scores[is_person], warp=warp, embeddings=person_emb if use_emb else None
         )

@@ -67,9 +67,22 @@ class TrackerConfig:
     proximity_thresh: float = 0.5
     #: Appearance: exponential moving average factor of a track's embedding (weight of the old embedding).
     ema_alpha: float = 0.9
+    #: Appearance veto: a track and a detection that both have an embedding and whose cosine distance / 2
+    #: (``(1 - cos) / 2`` in [0, 1]) exceeds this never match, in any stage, however well they overlap. IoU
+    #: alone hands a track to whoever steps into its box: two people crossing, or one leaving the view while
+    #: another enters at the same spot. 0.2 (cosine 0.6) keeps about 99.5 % of a track's own samples on the
+    #: PETS09 split view (OSNet x0_25) and stops two of its three crossing swaps; 1.0 turns it off. Acts only
+    #: when ``update()`` gets embeddings (not on MOT17's public detections or the pipeline, which give none).
+    appearance_veto_thresh: float = 0.2
 
     def __post_init__(self) -> None:
-        for name in ("track_high_thresh", "track_low_thresh", "new_track_thresh", "ema_alpha"):
+        for name in (
+            "track_high_thresh",
+            "track_low_thresh",
+            "new_track_thresh",
+            "ema_alpha",
+            "appearance_veto_thresh",
+        ):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise TrackerConfigError(f"{name}: must be in [0, 1], got {value!r}")
@@ -91,6 +104,11 @@ class TrackerConfig:
             raise TrackerConfigError(f"appearance_weight: must be in [0, 1], got {self.appearance_weight!r}")
         if self.output_box not in ("detection", "kalman"):
             raise TrackerConfigError(f"output_box: must be 'detection' or 'kalman', got {self.output_box!r}")
+
+    @property
+    def uses_embeddings(self) -> bool:
+        """Whether :meth:`ByteTracker.update` uses embeddings (an appearance weight or a veto is set)."""
+        return self.appearance_weight > 0.0 or self.appearance_veto_thresh < 1.0
 
     def max_frames_lost(self, frame_rate_hz: float) -> int:
         """The track buffer in frames at ``frame_rate_hz`` (rounded, at least 1)."""

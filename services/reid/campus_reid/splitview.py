@@ -22,6 +22,7 @@ import asyncio
 import json
 import sys
 import time
+from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -58,6 +59,7 @@ from campus_reid.core.matcher import MatchRule
 from campus_reid.core.ports import LineKey
 from campus_reid.core.splitscore import (
     Rows,
+    frame_matches,
     idf1,
     link_scores,
     majority_truth,
@@ -81,6 +83,8 @@ SPLIT_REID = ReidSettings(max_travel_s=12.0, min_similarity=0.78, margin=0.05)
 #: Crossing points (foot row / frame height along the vertical lines) further apart than this do not match:
 #: the benchmark's stand-in for a campus map check (the wire has no crossing point yet).
 MAX_POSITION_OFFSET_NORM = 0.15
+#: The tracker's appearance veto in the benchmark: the tracker's default (1.0 turns it off).
+SPLIT_APPEARANCE_VETO = TrackerConfig().appearance_veto_thresh
 #: The benchmark's embedding budget (handoff lines get a sample every frame).
 SPLIT_BUDGET = EmbedBudgetConfig(every_n_frames=3, near_line_every_n_frames=1, max_per_frame=12)
 
@@ -156,10 +160,15 @@ def _round_up(v: int, m: int) -> int:
     return ((v + m - 1) // m) * m
 
 
-def _tracker_config(appearance_weight: float, min_box_area: float | None) -> TrackerConfig:
+def _tracker_config(
+    appearance_weight: float, min_box_area: float | None, appearance_veto: float = SPLIT_APPEARANCE_VETO
+) -> TrackerConfig:
     """The pipeline's tracker settings (its ``min_box_area`` too: the views are crops at the full frame's
-    scale, so the far-away people it drops are the same size here; lower values measured slightly worse)."""
-    cfg = replace(pipeline_tracker_config(), appearance_weight=appearance_weight)
+    scale, so the far-away people it drops are the same size here; lower values measured slightly worse)
+    with the appearance weight and veto given."""
+    cfg = replace(
+        pipeline_tracker_config(), appearance_weight=appearance_weight, appearance_veto_thresh=appearance_veto
+    )
     return cfg if min_box_area is None else replace(cfg, min_box_area=min_box_area)
 
 
@@ -174,6 +183,7 @@ def build_camera(
     appearance_weight: float = 0.0,
     entry_retries: int = DEFAULT_ENTRY_RETRIES,
     min_box_area: float | None = None,
+    appearance_veto: float = SPLIT_APPEARANCE_VETO,
 ) -> ViewCamera:
     """Stages of one virtual camera (``appearance_weight`` > 0 turns on the tracker's appearance cost;
     ``min_box_area`` in px^2 overrides the pipeline's)."""
@@ -190,7 +200,9 @@ def build_camera(
         config=cfg,
         cols=cols,
         detector=detector,
-        tracker=ByteTracker(_tracker_config(appearance_weight, min_box_area), fps, ids=IdAllocator()),
+        tracker=ByteTracker(
+            _tracker_config(appearance_weight, min_box_area, appearance_veto), fps, ids=IdAllocator()
+        ),
         scene=SceneEngine(cfg, (cols.width, height), fps),
         budget=EmbedBudget(SPLIT_BUDGET, lines),
         appearance=AppearanceBank(AppearanceConfig(samples_k=cfg.reid.samples_k)),
@@ -218,6 +230,9 @@ class Counters:
     exit_log: list[dict[str, Any]] = field(default_factory=list)
     #: ``"<camera>-<track>"`` -> the true person the track covers most (filled by ``score``).
     track_truth: dict[str, int] = field(default_factory=dict)
+    #: ``"<camera>-<track>"`` -> its first / last frame, global id, and frames matched per true person
+    #: (filled by ``score``; what ``campus_reid.splitdiag`` reads).
+    tracks: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 class FrameCache:
@@ -292,7 +307,7 @@ def step_camera(
             cache.emb[(cam_id, frame_index, r)] = v
     for r in chosen:
         emb[int(r)] = cache.emb[(cam_id, frame_index, int(r))]
-    use_emb = cam.tracker.config.appearance_weight > 0.0
+    use_emb = cam.tracker.config.uses_embeddings
     step = cam.tracker.update(boxes, det_scores, embeddings=emb if use_emb else None)
     has_emb = np.isin(step.det_indices, chosen)
     cam.appearance.update(t_s, [int(i) for i in step.track_ids[has_emb]], emb[step.det_indices[has_emb]])
@@ -379,8 +394,14 @@ async def handle_requests(
                 "reason": decision.reason,
                 "lead": decision.lead,
                 "candidates": [
-                    {"global_id": c.global_id, "score": round(c.score, 4), "status": c.status}
-                    for c in decision.candidates[:3]
+                    {
+                        "global_id": c.global_id,
+                        "exit": c.exit_id,
+                        "score": round(c.score, 4),
+                        "travel_s": round(c.travel_s, 2),
+                        "status": c.status,
+                    }
+                    for c in decision.candidates[:5]
                 ],
             }
         )
@@ -459,11 +480,25 @@ def score(
     truth |= {("east", k): v for k, v in majority_truth(ge, be).items()}
     correct = 0
     cams = {"west": west, "east": east}
+    cover: dict[tuple[str, int], Counter[int]] = defaultdict(Counter)
+    for cam_id, g_view, b_view in (("west", gw, bw), ("east", ge, be)):
+        for _, true_id, pred_id in frame_matches(g_view, b_view):
+            cover[(cam_id, pred_id)][true_id] += 1
     for cam_id, cam in cams.items():
-        for tid in set(cam.track_ids):
+        tids = np.asarray(cam.track_ids, dtype=np.int64)
+        fr = np.asarray(cam.frames, dtype=np.int64)
+        for tid in sorted(set(cam.track_ids)):
             person = truth.get((cam_id, own[cam.ids.own(tid)]))
             if person is not None:
                 counters.track_truth[f"{cam_id}-{tid}"] = person
+            mine = fr[tids == tid]
+            counters.tracks[f"{cam_id}-{tid}"] = {
+                "first": int(mine.min()),
+                "last": int(mine.max()),
+                "rows": int(mine.size),
+                "global_id": cam.final_global.get(tid, cam.ids.of(tid)),
+                "persons": dict(cover[(cam_id, own[cam.ids.own(tid)])].most_common()),
+            }
     for cam_id, tid, gid, sim, exit_id in counters.matches:
         entering = truth.get((cam_id, own[cams[cam_id].ids.own(tid)]))
         exit_cam, exit_track = exit_id.split("-")[0], int(exit_id.split("-")[1])
@@ -519,6 +554,7 @@ def write_outputs(
         "decisions": counters.decisions,
         "exit_log": counters.exit_log,
         "track_truth": counters.track_truth,
+        "tracks": counters.tracks,
     }
     (out / "report.json").write_text(json.dumps(body, indent=2), encoding="utf-8")
 
@@ -532,9 +568,9 @@ async def run(args: argparse.Namespace) -> SplitReport:
     height = int(source.original_hw[0]) if hasattr(source, "original_hw") else info.im_height
     height = info.im_height or height
     aw = args.appearance_weight
-    rt, mba = args.entry_retries, args.min_box_area
-    west = build_camera("west", "east", args.west_cols, height, True, fps, models, aw, rt, mba)
-    east = build_camera("east", "west", args.east_cols, height, False, fps, models, aw, rt, mba)
+    rt, mba, veto = args.entry_retries, args.min_box_area, args.appearance_veto
+    west = build_camera("west", "east", args.west_cols, height, True, fps, models, aw, rt, mba, veto)
+    east = build_camera("east", "west", args.east_cols, height, False, fps, models, aw, rt, mba, veto)
     embedder = Embedder(models / west.config.detector.embedding_model)
     w_cols, e_cols = args.west_cols, args.east_cols
     tag = f"{args.video.stem}-{w_cols.start}-{w_cols.end}-{e_cols.start}-{e_cols.end}"
@@ -584,6 +620,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=float,
         default=0.0,
         help="weight of the tracker's appearance cost (BoT-SORT style; 0 = IoU only, the default)",
+    )
+    p.add_argument(
+        "--appearance-veto",
+        type=float,
+        default=SPLIT_APPEARANCE_VETO,
+        help="tracker appearance veto: cosine distance / 2 above which a track and a detection never match "
+        f"(1.0 = off; default {SPLIT_APPEARANCE_VETO})",
     )
     p.add_argument(
         "--min-box-area",

@@ -4,11 +4,18 @@
 Subscriptions are typed by their ``Topic``; each has its own bounded queue: QoS 0 streams drop the oldest
 message when full (counted), QoS 1 streams apply back-pressure instead of dropping. A payload that does not
 decode is counted, logged once in a while with its topic, and skipped; the bus never dies of bad input.
+
+A QoS 1 publish on a topic that must reach a consumer (``MqttSettings.consumer_required``: handoffs and
+identities by default) is sent again while the broker answers its PUBACK with reason code 16 "no matching
+subscribers" (MQTT v5 3.4.2.1): the broker accepted it and delivered it to nobody. That happens after a
+broker restart until the consumers have resubscribed (Mosquitto before 2.0.12 does not restore ``$share``
+subscriptions of persistent sessions from its persistence file). See docs/RELIABILITY.md.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import random
 import ssl
@@ -19,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 import aiomqtt
+import paho.mqtt.client as mqtt
 from paho.mqtt.packettypes import PacketTypes
 from paho.mqtt.properties import Properties
 from pydantic import BaseModel, ConfigDict, Field, SecretStr
@@ -58,6 +66,12 @@ class MqttSettings(BaseModel):
     reconnect_max_s: float = Field(15.0, gt=0)
     queue_size: int = Field(256, ge=1, description="per QoS 0 subscription, oldest dropped when full")
     reliable_queue_size: int = Field(10_000, ge=1, description="per QoS 1 subscription, back-pressure")
+    consumer_required: tuple[str, ...] = Field(
+        ("reid/handoffs", "cameras/+/identity"),
+        description="topic filters under topic_root whose QoS 1 publishes are sent again while the broker "
+        "reports no matching subscriber (up to publish_timeout_s; then counted as unrouted)",
+    )
+    close_timeout_s: float = Field(3.0, gt=0, description="longest wait for a clean disconnect on close")
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,6 +177,10 @@ class BusStats:
     connects: int = 0
     published: int = 0
     publish_dropped: int = 0
+    #: QoS 1 publishes sent again because the broker had no subscriber for them (yet).
+    publish_resent_unrouted: int = 0
+    #: QoS 1 publishes of a consumer-required topic that still had no subscriber at their deadline.
+    publish_unrouted: int = 0
     unrouted: int = 0
     subscriptions: list[Subscription[Envelope]] = field(default_factory=list)
 
@@ -171,6 +189,8 @@ class BusStats:
             "mqtt_connects": float(self.connects),
             "mqtt_published": float(self.published),
             "mqtt_publish_dropped": float(self.publish_dropped),
+            "mqtt_publish_resent_unrouted": float(self.publish_resent_unrouted),
+            "mqtt_publish_unrouted": float(self.publish_unrouted),
             "mqtt_received": float(sum(s.stats.received for s in self.subscriptions)),
             "mqtt_invalid": float(sum(s.stats.invalid for s in self.subscriptions)),
             "mqtt_queue_dropped": float(sum(s.stats.dropped for s in self.subscriptions)),
@@ -192,6 +212,43 @@ def _tls_context(settings: MqttSettings) -> ssl.SSLContext | None:
     return ctx
 
 
+#: PUBACK reason code "No matching subscribers" (MQTT v5 3.4.2.1): accepted, delivered to nobody.
+NO_MATCHING_SUBSCRIBERS = 16
+#: First and longest pause between two sends of a publish nobody subscribes to yet, seconds.
+UNROUTED_RETRY_MIN_S, UNROUTED_RETRY_MAX_S = 0.1, 1.0
+
+
+class _Client(aiomqtt.Client):
+    """``aiomqtt.Client`` that also tells whether the broker routed a QoS 1 publish to any subscriber.
+
+    aiomqtt (2.5) drops the PUBACK reason code; ``publish_routed`` is its ``publish`` (same private helpers,
+    pinned in requirements.lock) plus the reason code that ``_on_publish`` records per message id."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._puback_codes: dict[int, int] = {}
+
+    def _on_publish(self, client: Any, userdata: Any, mid: int, reason_code: Any, properties: Any) -> None:
+        self._puback_codes[mid] = int(getattr(reason_code, "value", 0) or 0)
+        super()._on_publish(client, userdata, mid, reason_code, properties)
+
+    async def publish_routed(
+        self, topic: str, payload: bytes, *, qos: int, retain: bool, wait_s: float
+    ) -> bool:
+        """Publish and wait for the broker's acknowledgement; False if it reports no matching subscriber."""
+        sem = self._outgoing_calls_sem
+        async with sem if sem is not None else contextlib.nullcontext():
+            info = self._client.publish(topic, payload, qos, retain)
+            if info.rc != mqtt.MQTT_ERR_SUCCESS:
+                raise aiomqtt.MqttCodeError(info.rc, "Could not publish message")
+            if not info.is_published():
+                confirmation = asyncio.Event()
+                with self._pending_call(info.mid, confirmation, self._pending_publishes):
+                    await self._wait_for(confirmation.wait(), timeout=wait_s)
+            code = self._puback_codes.pop(info.mid, 0)
+        return qos == 0 or code != NO_MATCHING_SUBSCRIBERS
+
+
 class MqttBus:
     """One self-healing broker connection. Use ``run()`` inside the service's TaskGroup.
 
@@ -204,7 +261,9 @@ class MqttBus:
         self.stats = BusStats()
         self._will = will
         self._subs: list[Subscription[Envelope]] = []
-        self._client: aiomqtt.Client | None = None
+        self._client: _Client | None = None
+        self._consumer_filters = [f"{settings.topic_root}/{f.strip('/')}" for f in settings.consumer_required]
+        self._unrouted_names: set[str] = set()
         self._connected = asyncio.Event()
         self._stopping = False
         self._rng = random.Random()
@@ -223,7 +282,7 @@ class MqttBus:
             task.add_done_callback(lambda t: t.exception() if not t.cancelled() else None)
         return sub
 
-    async def _subscribe_one(self, client: aiomqtt.Client, sub: Subscription[Envelope]) -> None:
+    async def _subscribe_one(self, client: _Client, sub: Subscription[Envelope]) -> None:
         await client.subscribe(sub.topic.name, qos=sub.topic.qos, timeout=self.settings.connect_timeout_s)
 
     # -- publishing ----------------------------------------------------------------------------------
@@ -248,6 +307,8 @@ class MqttBus:
         if topic_has_wildcard(name):
             raise TransportError(f"cannot publish to a filter: {name}")
         deadline = time.monotonic() + self.settings.publish_timeout_s
+        needs_consumer = qos > 0 and not retain and self._consumer_required(name)
+        retry_s = UNROUTED_RETRY_MIN_S
         while True:
             client = self._client
             if client is None or not self._connected.is_set():
@@ -265,8 +326,8 @@ class MqttBus:
                     ) from exc
                 continue
             try:
-                await client.publish(
-                    name, payload, qos=qos, retain=retain, timeout=max(0.1, deadline - time.monotonic())
+                routed = await client.publish_routed(
+                    name, payload, qos=qos, retain=retain, wait_s=max(0.1, deadline - time.monotonic())
                 )
             except aiomqtt.MqttError as exc:
                 if qos == 0:
@@ -277,11 +338,36 @@ class MqttBus:
                 self._connected.clear()
                 await asyncio.sleep(0.05)
                 continue
-            self.stats.published += 1
-            return
+            if routed or not needs_consumer:
+                self._unrouted_names.discard(name)
+                self.stats.published += 1
+                return
+            # The broker accepted it and delivered it to nobody: no consumer has (re)subscribed yet. Send it
+            # again until one has, up to the deadline; a topic that had none at its deadline is not waited
+            # for again until a publish on it is routed (a missing consumer must not stall every publish).
+            remaining = deadline - time.monotonic()
+            if name in self._unrouted_names or remaining <= 0:
+                self.stats.publish_unrouted += 1
+                if name not in self._unrouted_names:
+                    self._unrouted_names.add(name)
+                    log.warning(
+                        "no subscriber for %s within %.1f s; published to nobody (counted as unrouted)",
+                        name,
+                        self.settings.publish_timeout_s,
+                    )
+                return
+            if retry_s == UNROUTED_RETRY_MIN_S:
+                log.info("no subscriber for %s yet; sending it again until one has subscribed", name)
+            self.stats.publish_resent_unrouted += 1
+            await asyncio.sleep(min(retry_s, remaining))
+            retry_s = min(2.0 * retry_s, UNROUTED_RETRY_MAX_S)
+
+    def _consumer_required(self, name: str) -> bool:
+        topic = aiomqtt.Topic(name)
+        return any(topic.matches(f) for f in self._consumer_filters)
 
     # -- connection loop -----------------------------------------------------------------------------
-    def _make_client(self) -> aiomqtt.Client:
+    def _make_client(self) -> _Client:
         s = self.settings
         will = None
         if self._will is not None:
@@ -295,7 +381,7 @@ class MqttBus:
         if s.session_expiry_s > 0:
             props = Properties(PacketTypes.CONNECT)  # type: ignore[no-untyped-call]
             props.SessionExpiryInterval = s.session_expiry_s
-        return aiomqtt.Client(
+        return _Client(
             s.host,
             s.port,
             username=s.username,

@@ -44,12 +44,6 @@ def contiguous(seqs: list[int]) -> bool:
     return bool(seqs) and seqs == list(range(1, len(seqs) + 1))
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="open bug (2026-12-14): across a broker restart, 1-2 of the 12 handoff entries sometimes get no "
-    "identity (seen in 2 of 3 runs on a quiet machine; the events, occupancy and config parts hold); "
-    "quarantined so CI stays meaningful while it is investigated",
-)
 async def test_broker_restart_loses_no_event_handoff_or_config(
     start_server: Callable[[Mosquitto], Mosquitto],
     redis_db_url: str,
@@ -185,7 +179,9 @@ async def test_broker_restart_loses_no_event_handoff_or_config(
     assert contiguous(seqs), f"event seqs with gaps: {seqs}"
     assert started, "the feed starts tracks"
     assert started == ended, f"started {sorted(started)} vs ended {sorted(ended)}"
-    # every entry got exactly one identity
+    # every entry got exactly one identity; no handoff was published to nobody (after the restart the broker
+    # answers "no matching subscribers" until the reid has resubscribed its $share filter: the bus resends)
+    assert sender.stats.publish_unrouted == 0
     assert sorted(i.track_id for i in identities) == list(range(pairs))
     assert all(i.matched for i in identities), [i.track_id for i in identities if not i.matched]
     # QoS 0 frames published while the broker was away were dropped and counted (by the sender's bus);

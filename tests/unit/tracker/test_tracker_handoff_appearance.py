@@ -7,7 +7,7 @@ import pytest
 from campus_shared.config import CameraConfig, Line, LineRef
 from campus_tracker.core.appearance import AppearanceBank, AppearanceConfig
 from campus_tracker.core.errors import TrackerInputError
-from campus_tracker.core.handoff import GlobalIds, HandoffCrossing, HandoffPlanner
+from campus_tracker.core.handoff import GlobalIds, HandoffCrossing, HandoffPlanner, HandoffRequest
 
 D = 8
 REF = (LineRef(camera_id="east", line="edge"),)
@@ -98,6 +98,42 @@ def test_entry_waits_for_k_samples_or_timeout() -> None:
     # with K samples it goes at once
     out = planner.step(4.0, [HandoffCrossing(3, "edge", False, 4.0)], _bank_with(3, 4), ids)
     assert [r.track_id for r in out] == [3]
+
+
+def test_entry_after_an_exit_sends_the_samples_taken_since_it_came_back() -> None:
+    """A track that left and comes back in (or that another person's box took over at the edge) is
+    matched on what it looks like now: the first K samples after the new crossing, not its first K."""
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=5.0)
+    ids = GlobalIds("west", 0)
+    bank = AppearanceBank(AppearanceConfig(samples_k=4))
+    for t in range(6):  # samples 0..5 on the first visit
+        bank.update(float(t), [1], _vec(t)[None, :])
+    first = planner.step(6.0, [HandoffCrossing(1, "edge", False, 6.0)], bank, ids)
+    assert np.argmax(first[0].embeddings, axis=1).tolist() == [0, 1, 2, 3]  # a first entry: its first K
+    assert planner.step(7.0, [HandoffCrossing(1, "edge", True, 7.0)], bank, ids)[0].kind == "exit"
+    assert planner.step(8.0, [HandoffCrossing(1, "edge", False, 8.0)], bank, ids) == ()  # back: waits
+    out: tuple[HandoffRequest, ...] = ()
+    for t in range(8, 12):
+        assert out == ()
+        bank.update(float(t), [1], _vec(t + 1)[None, :])  # samples 9, 10, 11, 12 (mod D) after coming back
+        out = planner.step(float(t) + 0.5, [], bank, ids)
+    assert len(out) == 1
+    entry = out[0]
+    assert entry.kind == "entry"
+    assert entry.t_s == 8.0
+    assert np.argmax(entry.embeddings, axis=1).tolist() == [1, 2, 3, 4]
+
+
+def test_entry_after_an_exit_times_out_with_the_new_samples_only() -> None:
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=2.0)
+    ids = GlobalIds("west", 0)
+    bank = _bank_with(1, 6)
+    planner.step(6.0, [HandoffCrossing(1, "edge", True, 6.0)], bank, ids)
+    planner.step(7.0, [HandoffCrossing(1, "edge", False, 7.0)], bank, ids)
+    assert planner.step(9.5, [], bank, ids) == ()  # timed out, but nothing new yet: keeps waiting
+    bank.update(9.6, [1], _vec(7)[None, :])
+    out = planner.step(9.7, [], bank, ids)
+    assert [np.argmax(r.embeddings, axis=1).tolist() for r in out] == [[7]]
 
 
 def test_unassociated_lines_and_ended_tracks() -> None:

@@ -7,6 +7,11 @@
 - **Entry**: a track crossing a handoff line in the other direction is held until it has its first K samples
   or ``entry_timeout_s`` passed since the crossing (then it goes with what it has, at least one sample); a
   track that ends while held goes at once if it has a sample.
+- **Coming back**: a track that left through a handoff line and crosses one inward again is sent with the
+  first K samples taken *since that crossing* (same wait and timeout), not with its first K: it is matched
+  on what it looks like now. Either the person turned back (and nothing on the other camera matches, so
+  it keeps its id) or, when another person's box took the track over at the frame's edge (one leaving
+  where another enters), the newcomer is matched as the newcomer instead of with the leaver's samples.
 - **Entry retry**: an entry that got no identity (its global id is still its own) ``retry_after_s`` after it
   was sent is sent again, with the track's *latest* K samples, once it has ``retry_min_new_samples`` new
   ones (at most ``entry_retries`` times). The first samples of an entering track are often its worst: taken
@@ -119,6 +124,9 @@ class _Pending:
     line: str
     t_s: float
     position_norm: float | None
+    #: Samples the track had at the crossing, for a track coming back in after an exit (its entry is
+    #: the samples taken from the crossing on); ``None`` for a first entry (the track's first K).
+    samples_before: int | None = None
 
 
 @dataclass(slots=True)
@@ -166,6 +174,7 @@ class HandoffPlanner:
         self.retry_min_new_samples = retry_min_new_samples
         self._pending: dict[int, _Pending] = {}
         self._sent: dict[int, _Sent] = {}
+        self._exited: set[int] = set()
 
     @classmethod
     def from_config(cls, config: CameraConfig) -> HandoffPlanner:
@@ -200,6 +209,7 @@ class HandoffPlanner:
             if cr.is_exit:
                 self._pending.pop(cr.track_id, None)
                 self._sent.pop(cr.track_id, None)
+                self._exited.add(cr.track_id)
                 emb = appearance.last_samples(cr.track_id)
                 if emb.shape[0]:
                     out.append(
@@ -216,27 +226,34 @@ class HandoffPlanner:
                     )
             else:
                 self._sent.pop(cr.track_id, None)
-                self._pending[cr.track_id] = _Pending(cr.line, cr.t_s, cr.position_norm)
+                before = appearance.samples(cr.track_id) if cr.track_id in self._exited else None
+                self._pending[cr.track_id] = _Pending(cr.line, cr.t_s, cr.position_norm, before)
         ended = set(ended_ids)
+        self._exited -= ended
         out += self._retries(t_s, appearance, ids, ended)
         for tid, p in list(self._pending.items()):
-            n = appearance.samples(tid)
+            n = appearance.samples(tid) - (p.samples_before or 0)
             due = n >= self.samples_k or t_s - p.t_s >= self.entry_timeout_s or tid in ended
             if not due:
                 continue
-            if n == 0:
+            if n <= 0:
                 if tid in ended:
                     del self._pending[tid]
                 continue  # keep waiting for a first sample
             del self._pending[tid]
-            emb = appearance.first_samples(tid)
+            if p.samples_before is None:
+                emb = appearance.first_samples(tid)
+            else:  # back in after an exit: what it looks like now, not on its first visit
+                emb = appearance.last_samples(tid)[-min(n, self.samples_k) :]
             out.append(
                 HandoffRequest(
                     "entry", tid, ids.of(tid), p.line, self.associations[p.line], p.t_s, emb, p.position_norm
                 )
             )
             if self.entry_retries > 0 and tid not in ended:
-                self._sent[tid] = _Sent(p.line, p.t_s, p.position_norm, t_s, n, self.entry_retries)
+                self._sent[tid] = _Sent(
+                    p.line, p.t_s, p.position_norm, t_s, appearance.samples(tid), self.entry_retries
+                )
         return tuple(out)
 
     def _retries(

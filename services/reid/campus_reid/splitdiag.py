@@ -2,24 +2,26 @@
 
     python -m campus_reid.splitdiag --out-dir DIR --gt GT.txt [--west-cols 0:352 --east-cols 416:768]
 
-Reads ``DIR/report.json`` of a ``campus_reid.splitview`` run (its ``tracks``, ``exit_log``, ``decisions``)
-and the ground truth, and prints per true person seen in both views: the frames they are in each view, the
-tracks that cover them (frames matched to them / the track's rows, its final global id), the exits of those
-tracks and the entry decisions of those tracks with the top candidates (``*`` marks a candidate exit whose
-track covers the same person: the right answer), and whether a right link came out.
+Reads ``DIR/report.json`` of a ``campus_reid.splitview`` run (its ``tracks``, ``exit_log``, ``decisions``),
+its ``west.txt`` / ``east.txt`` (for the links, scored as the benchmark does) and the ground truth, and
+prints per true person seen in both views: the frames they are in each view, the tracks that cover them
+(frames matched to them, others, the track's global id per visit), the exits of those tracks and their
+entry decisions with the top candidates (``*`` marks a candidate exit whose track covers the same person:
+the right answer), and whether a right link came out.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from collections import Counter, defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from campus_reid.core.splitscore import MIN_LINK_FRAMES, view_rows
+from campus_reid.core.splitscore import MIN_LINK_FRAMES, Rows, frame_matches, view_rows
 from campus_reid.splitview import Cols, parse_cols, read_gt
 
 #: A track "covers" a person when at least this many of its frames match them.
@@ -40,8 +42,36 @@ def _segments(frames: Sequence[int]) -> str:
     return " ".join(out)
 
 
-def diagnose(report: dict[str, Any], gt_path: Path, west: Cols, east: Cols) -> list[str]:
-    """The report's lines (one block per person seen in both views)."""
+def _read_mot(path: Path) -> Rows:
+    """A view's MOTChallenge rows as the benchmark wrote them (boxes to ``x1, y1, x2, y2``)."""
+    a = np.loadtxt(path, delimiter=",", ndmin=2)
+    if a.size == 0:
+        return Rows(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)))
+    boxes = np.stack([a[:, 2], a[:, 3], a[:, 2] + a[:, 4], a[:, 3] + a[:, 5]], axis=1)
+    return Rows(a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), boxes)
+
+
+def _linked_people(gt_views: tuple[Rows, Rows], hyp_views: tuple[Rows, Rows]) -> set[int]:
+    """The true people with a right link in the written files (the check of ``splitscore.link_scores``)."""
+    part: list[dict[int, Counter[int]]] = []
+    for gt, hyp in zip(gt_views, hyp_views, strict=True):
+        counts: dict[int, Counter[int]] = defaultdict(Counter)
+        for _, true_id, pred_id in frame_matches(gt, hyp):
+            counts[pred_id][true_id] += 1
+        part.append(counts)
+    out: set[int] = set()
+    for pred_id in set(part[0]) & set(part[1]):
+        a, b = part[0][pred_id], part[1][pred_id]
+        if min(sum(a.values()), sum(b.values())) < MIN_LINK_FRAMES:
+            continue
+        if a.most_common(1)[0][0] == b.most_common(1)[0][0]:
+            out.add(a.most_common(1)[0][0])
+    return out
+
+
+def diagnose(report_dir: Path, gt_path: Path, west: Cols, east: Cols) -> list[str]:
+    """The run's lines (one block per person seen in both views)."""
+    report: dict[str, Any] = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
     gt = read_gt(gt_path)
     frames = int(report["frames"])
     views = {
@@ -56,26 +86,13 @@ def diagnose(report: dict[str, Any], gt_path: Path, west: Cols, east: Cols) -> l
         for person, n in t["persons"].items():
             if n >= MIN_COVER_FRAMES:
                 covering.setdefault(int(person), []).append(key)
+    hyp = {cam: _read_mot(report_dir / f"{cam}.txt") for cam in ("west", "east")}
+    linked_people = _linked_people((views["west"], views["east"]), (hyp["west"], hyp["east"]))
     lines: list[str] = []
     linked = 0
     for person in both:
         keys = sorted(covering.get(person, []), key=lambda k: tracks[k]["first"])
-        gids = {
-            cam: {tracks[k]["global_id"] for k in keys if k.startswith(cam + "-")} for cam in ("west", "east")
-        }
-        # A right link: a global id whose majority person in both views is this person.
-        right = False
-        for gid in gids["west"] & gids["east"]:
-            ok = True
-            for cam in ("west", "east"):
-                count: dict[int, int] = {}
-                for k, t in tracks.items():
-                    if k.startswith(cam + "-") and t["global_id"] == gid:
-                        for p, n in t["persons"].items():
-                            count[int(p)] = count.get(int(p), 0) + n
-                best = max(count.items(), key=lambda kv: kv[1]) if count else (None, 0)
-                ok &= best[0] == person and sum(count.values()) >= MIN_LINK_FRAMES
-            right |= ok
+        right = person in linked_people
         linked += int(right)
         lines.append(f"person {person}: {'LINKED' if right else 'MISSED'}")
         for cam, v in views.items():
@@ -85,9 +102,10 @@ def diagnose(report: dict[str, Any], gt_path: Path, west: Cols, east: Cols) -> l
             t = tracks[k]
             mine = int(t["persons"].get(str(person), t["persons"].get(person, 0)))
             others = {p: n for p, n in t["persons"].items() if int(p) != person}
+            visits = " ".join(f"{g}@{f}" for f, g in t.get("visits", [[t["first"], t["global_id"]]]))
             lines.append(
                 f"  track {k}: frames {t['first']}-{t['last']} rows {t['rows']} on-person {mine}"
-                f" others {others} global {t['global_id']}"
+                f" others {others} global {visits}"
             )
         right_exits = set()
         for e in report["exit_log"]:
@@ -123,8 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--west-cols", type=parse_cols, default=Cols(0, 352), help="west view columns A:B")
     p.add_argument("--east-cols", type=parse_cols, default=Cols(416, 768), help="east view columns A:B")
     args = p.parse_args(argv)
-    report = json.loads((args.out_dir / "report.json").read_text(encoding="utf-8"))
-    print("\n".join(diagnose(report, args.gt, args.west_cols, args.east_cols)))
+    print("\n".join(diagnose(args.out_dir, args.gt, args.west_cols, args.east_cols)))
     return 0
 
 

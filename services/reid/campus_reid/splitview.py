@@ -12,7 +12,9 @@ matching code) on an in-memory gallery store. Time is the video's (frame / fps) 
 
 Writes ``DIR/west.txt`` and ``DIR/east.txt`` (MOTChallenge rows in the full frame's pixels; the id column is
 the track's global identity as an integer) and ``DIR/report.json``, and prints one line of scores. A track
-that receives an identity carries it in the files for its whole life (the files are written at the end).
+that receives an identity carries it in the files for its whole life (the files are written at the end),
+unless it left through the handoff line and came back in: then each visit carries the identity it was
+given (or the one it had), as the services publish them (see :func:`visit_ids`).
 """
 
 from __future__ import annotations
@@ -152,6 +154,11 @@ class ViewCamera:
     boxes: list[tuple[float, float, float, float]] = field(default_factory=list)
     scores: list[float] = field(default_factory=list)
     final_global: dict[int, str] = field(default_factory=dict)
+    #: Tracks that left through the handoff line and have not come back in.
+    exited: set[int] = field(default_factory=set)
+    #: Track -> its visits ``[first frame, global id it was given in it or None]``: a new visit starts when a
+    #: track that left through the handoff line comes back in through it (see :func:`_rows`).
+    visits: dict[int, list[tuple[int, str | None]]] = field(default_factory=dict)
     crops: int = 0
     embed_s: float = 0.0
 
@@ -328,6 +335,12 @@ def step_camera(
         for ev in scene.events
         if ev.type == "line_crossed" and ev.handoff and ev.track_id in row_of and ev.line is not None
     ]
+    for cr in crossings:
+        if cr.is_exit:
+            cam.exited.add(cr.track_id)
+        elif cr.track_id in cam.exited:
+            cam.exited.discard(cr.track_id)
+            cam.visits.setdefault(cr.track_id, [(0, None)]).append((frame_index, None))
     requests = cam.planner.step(t_s, crossings, cam.appearance, cam.ids, step.ended_ids)
     for tid, box, score in zip(step.track_ids, step.boxes_xyxy, step.scores, strict=True):
         cam.frames.append(frame_index)
@@ -407,16 +420,46 @@ async def handle_requests(
         )
         if decision.matched is not None:
             cam.ids.assign(req.track_id, decision.matched.global_id)
+            visits = cam.visits.setdefault(req.track_id, [(0, None)])
+            visits[-1] = (visits[-1][0], decision.matched.global_id)
             won = decision.matched
             counters.matches.append((cam_id, req.track_id, won.global_id, won.score, won.exit_id))
 
 
+def visit_ids(visits: Sequence[tuple[int, str | None]], own_id: str) -> list[tuple[int, str]]:
+    """``(first frame, global id)`` of each visit of a track, as the services publish them.
+
+    ``visits`` are ``(first frame, identity its entry got or None)``, oldest first. An identity holds from
+    the start of the visit whose entry got it (its rows before the identity arrived included, as for a
+    track with one visit, which carries its identity for its whole life) until a later visit gets
+    another; a visit whose entry got none keeps the identity the track had (its own id at first).
+    """
+    out: list[tuple[int, str]] = []
+    current = own_id
+    if visits and visits[0][1] is not None:
+        current = visits[0][1]
+    for start, gid in visits or [(0, None)]:
+        current = gid if gid is not None else current
+        out.append((start, current))
+    return out
+
+
+def _visit_ids(cam: ViewCamera, track_id: int) -> list[tuple[int, str]]:
+    return visit_ids(cam.visits.get(track_id, [(0, None)]), cam.ids.own(track_id))
+
+
 def _rows(cam: ViewCamera, global_int: dict[str, int], use_global: bool) -> Rows:
+    """A view's rows with integer ids: the global ids of the tracks' visits (``use_global``), else the ids
+    the tracks were born with (no re-identification)."""
     frames = np.asarray(cam.frames, dtype=np.int64)
     boxes = np.asarray(cam.boxes, dtype=np.float64).reshape(-1, 4)
     ids = []
-    for tid in cam.track_ids:
-        g = cam.final_global.get(tid, cam.ids.of(tid)) if use_global else cam.ids.own(tid)
+    visits = {tid: _visit_ids(cam, tid) for tid in set(cam.track_ids)} if use_global else {}
+    for f, tid in zip(cam.frames, cam.track_ids, strict=True):
+        if use_global:
+            g = next(gid for start, gid in reversed(visits[tid]) if start <= f)
+        else:
+            g = cam.ids.own(tid)
         ids.append(global_int.setdefault(g, len(global_int) + 1))
     return Rows(frames, np.asarray(ids, dtype=np.int64), boxes)
 
@@ -497,6 +540,7 @@ def score(
                 "last": int(mine.max()),
                 "rows": int(mine.size),
                 "global_id": cam.final_global.get(tid, cam.ids.of(tid)),
+                "visits": [[start, gid] for start, gid in _visit_ids(cam, tid)],
                 "persons": dict(cover[(cam_id, own[cam.ids.own(tid)])].most_common()),
             }
     for cam_id, tid, gid, sim, exit_id in counters.matches:

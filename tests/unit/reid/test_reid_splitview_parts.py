@@ -1,0 +1,53 @@
+"""Unit tests of the split-view benchmark's pure parts: identities per visit, and the diagnostic's links."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from campus_reid.core.splitscore import Rows
+from campus_reid.splitdiag import _linked_people, _segments
+from campus_reid.splitview import visit_ids
+
+
+@pytest.mark.parametrize(
+    ("visits", "expected"),
+    [
+        # one visit: the identity it got holds for the track's whole life
+        ([(0, "east-3-0")], [(0, "east-3-0")]),
+        ([(0, None)], [(0, "west-7-0")]),
+        # came back in and the new entry matched someone else: from the new crossing on, that identity
+        ([(0, "east-3-0"), (120, "east-9-0")], [(0, "east-3-0"), (120, "east-9-0")]),
+        # came back in, no match: keeps the identity it had
+        ([(0, "east-3-0"), (120, None)], [(0, "east-3-0"), (120, "east-3-0")]),
+        # first visit never re-identified: its own id; only the visit that got one carries it
+        ([(0, None), (50, "east-9-0"), (90, None)], [(0, "west-7-0"), (50, "east-9-0"), (90, "east-9-0")]),
+    ],
+)
+def test_visit_ids(visits: list[tuple[int, str | None]], expected: list[tuple[int, str]]) -> None:
+    assert visit_ids(visits, "west-7-0") == expected
+
+
+def _rows(items: list[tuple[int, int, float]]) -> Rows:
+    """(frame, id, x) -> a 20x40 box at column x."""
+    frames = np.array([f for f, _, _ in items], dtype=np.int64)
+    ids = np.array([i for _, i, _ in items], dtype=np.int64)
+    boxes = np.array([[x, 10.0, x + 20.0, 50.0] for _, _, x in items], dtype=np.float64).reshape(-1, 4)
+    return Rows(frames, ids, boxes)
+
+
+def test_diag_links_follow_the_benchmark_check() -> None:
+    # true 1 and 2 in both views; predicted id 7 covers 1 in both (a right link); 2 is covered by id 8 in
+    # west and id 9 in east (no link)
+    gw = _rows([(f, 1, 10.0) for f in range(1, 11)] + [(f, 2, 100.0) for f in range(1, 11)])
+    ge = _rows([(f, 1, 300.0) for f in range(20, 30)] + [(f, 2, 400.0) for f in range(20, 30)])
+    hw = _rows([(f, 7, 10.0) for f in range(1, 11)] + [(f, 8, 100.0) for f in range(1, 11)])
+    he = _rows([(f, 7, 300.0) for f in range(20, 30)] + [(f, 9, 400.0) for f in range(20, 30)])
+    assert _linked_people((gw, ge), (hw, he)) == {1}
+    # a link with fewer than 5 matched frames in a view does not count
+    he_short = _rows([(f, 7, 300.0) for f in range(20, 24)] + [(f, 9, 400.0) for f in range(20, 30)])
+    assert _linked_people((gw, ge), (hw, he_short)) == set()
+
+
+def test_segments() -> None:
+    assert _segments([3, 4, 5, 9, 10, 4]) == "3-5 9-10"
+    assert _segments([7]) == "7-7"

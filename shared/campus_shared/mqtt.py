@@ -18,6 +18,7 @@ import asyncio
 import contextlib
 import logging
 import random
+import socket
 import ssl
 import time
 from collections import deque
@@ -248,6 +249,15 @@ class _Client(aiomqtt.Client):
             code = self._puback_codes.pop(info.mid, 0)
         return qos == 0 or code != NO_MATCHING_SUBSCRIBERS
 
+    def drop_connection(self) -> None:
+        """Shut the socket down without a DISCONNECT (for a stop that must not wait on the broker): paho
+        then sees the connection end and aiomqtt's disconnect wait returns."""
+        sock = self._client.socket()
+        shutdown = getattr(sock, "shutdown", None)
+        if shutdown is not None:
+            with contextlib.suppress(OSError):
+                shutdown(socket.SHUT_RDWR)
+
 
 class MqttBus:
     """One self-healing broker connection. Use ``run()`` inside the service's TaskGroup.
@@ -451,6 +461,16 @@ class MqttBus:
             except (aiomqtt.MqttError, TimeoutError) as exc:
                 log.warning("could not publish the final message to %s: %s", topic.name, exc)
         self._stopping = True
+        if self._run_task is not None and not self._run_task.done():
+            self._run_task.cancel()
+
+    def abort(self) -> None:
+        """Stop without waiting on the broker: drop the connection (no DISCONNECT, so the broker publishes
+        the last will) and end ``run()``."""
+        self._stopping = True
+        client = self._client
+        if client is not None:
+            client.drop_connection()
         if self._run_task is not None and not self._run_task.done():
             self._run_task.cancel()
 

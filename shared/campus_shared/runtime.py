@@ -1,9 +1,13 @@
 """The service runtime every CampusTrack service runs in.
 
-One ``asyncio.TaskGroup`` owns every task: the broker connection, the status heartbeat, the command
-listener and the service's own work. SIGTERM / SIGINT set ``ctx.stopping``: the service stops intake and
-drains within ``grace_s``; then the runtime publishes the retained ``offline`` status (a clean disconnect
-suppresses the last will, so it is published explicitly) and disconnects. A crash of the service's work is
+The runtime owns four tasks: the broker connection, the status heartbeat, the command listener and the
+service's own work. SIGTERM / SIGINT set ``ctx.stopping``: the service stops intake and drains within
+``grace_s``; then the runtime publishes the retained ``offline`` status (a clean disconnect suppresses the
+last will, so it is published explicitly) and disconnects. Every step of the stop has its own deadline
+(``CANCEL_WAIT_S``, ``FINAL_STATUS_S``, ``MqttSettings.close_timeout_s``); a step that does not finish is
+logged by name and left behind, and in a service process a watchdog ends the process (exit code
+``EXIT_HUNG``, with a line naming what did not finish) once ``grace_s + SHUTDOWN_BUDGET_S`` have passed.
+A crash of the service's work is
 logged and also ends in ``offline`` with a non-zero exit code.
 
 Settings are pydantic-settings classes built once in ``main()`` from the environment (prefix
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import datetime as dt
 import json
 import logging
@@ -22,6 +27,7 @@ import os
 import signal
 import socket
 import sys
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -192,10 +198,14 @@ async def run_service(
     install_signals: bool = True,
     stop_event: asyncio.Event | None = None,
     bus_factory: BusFactory | None = None,
+    watchdog: ShutdownWatchdog | None = None,
 ) -> int:
     """Run ``service`` until SIGTERM/SIGINT (or ``stop_event``); returns the process exit code.
 
-    ``bus_factory`` replaces the network connection (the embedded default passes a ``MemoryBus``)."""
+    ``bus_factory`` replaces the network connection (the embedded default passes a ``MemoryBus``).
+    The stop is bounded: the drain gets ``grace_s``, each later step its own short deadline; a step that does
+    not finish is logged by name and left behind. ``watchdog`` (``service_main`` passes one) ends the process
+    if the whole stop takes longer than ``grace_s + SHUTDOWN_BUDGET_S``."""
     topics = TopicTree(settings.mqtt.topic_root)
     name, instance = service.name, settings.instance
     status_topic = topics.status(name, instance)
@@ -269,29 +279,146 @@ async def run_service(
                 except CampusError as exc:
                     log.warning("command %s failed: %s", command.command, exc)
 
+    tasks = {
+        "mqtt": asyncio.create_task(bus.run(), name="mqtt"),
+        "heartbeat": asyncio.create_task(heartbeat(), name="heartbeat"),
+        "commands": asyncio.create_task(commands(), name="commands"),
+        "work": asyncio.create_task(work(), name="work"),
+    }
     try:
-        async with asyncio.TaskGroup() as tg:
-            bus_task = tg.create_task(bus.run(), name="mqtt")
-            hb_task = tg.create_task(heartbeat(), name="heartbeat")
-            cmd_task = tg.create_task(commands(), name="commands")
-            work_task = tg.create_task(work(), name="work")
-            await stopping.wait()
-            log.info("%s stopping: draining for up to %.1f s", name, settings.grace_s)
-            done, _ = await asyncio.wait({work_task}, timeout=settings.grace_s)
-            if not done:
-                log.warning("%s did not drain within %.1f s; cancelling", name, settings.grace_s)
-                work_task.cancel()
-            hb_task.cancel()
-            cmd_task.cancel()
-            final = status_message(ctx, service, "offline", heartbeat_s=settings.heartbeat_s)
-            await bus.close(final=(status_topic, final))
-            bus_task.cancel()
+        stop_wait = asyncio.create_task(stopping.wait(), name="stopping")
+        await asyncio.wait(
+            {stop_wait, tasks["mqtt"], tasks["heartbeat"], tasks["commands"]},
+            return_when=asyncio.FIRST_COMPLETED,
+        )
+        stop_wait.cancel()
+        stopping.set()  # also when one of the runtime's own tasks crashed: the work drains either way
+        for task_name in ("mqtt", "heartbeat", "commands"):  # these run until cancelled: an end is a crash
+            task = tasks[task_name]
+            if task.done() and not task.cancelled() and task.exception() is not None:
+                failed = True
+                log.error("%s: %s task crashed", name, task_name, exc_info=task.exception())
+        if watchdog is not None:
+            watchdog.arm(settings.grace_s + SHUTDOWN_BUDGET_S, lambda: _unfinished(tasks, loop))
+        log.info("%s stopping: draining for up to %.1f s", name, settings.grace_s)
+        # every step has its own deadline; what does not finish in time is named and left behind
+        if not await _finish(tasks["work"], settings.grace_s):
+            log.warning(
+                "%s did not finish draining within %.1f s: cancelling its work", name, settings.grace_s
+            )
+            tasks["work"].cancel()
+            if not await _finish(tasks["work"], CANCEL_WAIT_S):
+                log.error("%s: work did not finish %.1f s after cancel; leaving it", name, CANCEL_WAIT_S)
+        for task_name in ("heartbeat", "commands"):
+            tasks[task_name].cancel()
+            if not await _finish(tasks[task_name], CANCEL_WAIT_S):
+                log.error(
+                    "%s: %s did not finish %.1f s after cancel; leaving it", name, task_name, CANCEL_WAIT_S
+                )
+        final = status_message(ctx, service, "offline", heartbeat_s=settings.heartbeat_s)
+        try:
+            async with asyncio.timeout(FINAL_STATUS_S + 0.5):
+                await bus.close(final=(status_topic, final))
+        except TimeoutError:
+            log.error(  # noqa: TRY400 - a deadline, not an error with a useful traceback
+                "%s: the offline status and close did not finish within %.1f s", name, FINAL_STATUS_S
+            )
+            bus.abort()
+        tasks["mqtt"].cancel()
+        if not await _finish(tasks["mqtt"], settings.mqtt.close_timeout_s):
+            log.error(
+                "%s: mqtt disconnect did not finish within %.1f s; dropping the connection",
+                name,
+                settings.mqtt.close_timeout_s,
+            )
+            bus.abort()
+        left = _unfinished(tasks)
+        if left:
+            failed = True
+            log.error("%s stopped, but did not finish: %s", name, left)
     finally:
         if install_signals:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.remove_signal_handler(sig)
     log.info("%s stopped", name)
     return 1 if failed else 0
+
+
+#: Seconds a task gets to end after it was cancelled (at shutdown).
+CANCEL_WAIT_S = 1.0
+#: Seconds the final ``offline`` status may take to be acknowledged.
+FINAL_STATUS_S = 2.0
+#: What the shutdown may take after the grace time, seconds: the cancels, the offline status, the
+#: disconnect (``MqttSettings.close_timeout_s``, 3 s by default) and the process exit; then the watchdog
+#: ends the process.
+SHUTDOWN_BUDGET_S = 3 * CANCEL_WAIT_S + FINAL_STATUS_S + 0.5 + 3.0 + 2.0
+#: Exit code of a process the shutdown watchdog ended.
+EXIT_HUNG = 70
+
+
+async def _finish(task: asyncio.Task[Any], timeout_s: float) -> bool:
+    """Wait up to ``timeout_s`` for ``task`` to end (without cancelling it); True if it did."""
+    if not task.done():
+        await asyncio.wait({task}, timeout=timeout_s)
+    return task.done()
+
+
+def _unfinished(tasks: Mapping[str, asyncio.Task[Any]], loop: asyncio.AbstractEventLoop | None = None) -> str:
+    """What is still running: the runtime's unfinished tasks; with ``loop`` (the watchdog's view) also the
+    loop's other tasks and the live non-daemon threads (idle executor threads included)."""
+    parts = [f"task {n}" for n, t in tasks.items() if not t.done()]
+    if loop is not None:
+        with contextlib.suppress(RuntimeError):
+            parts += [
+                f"task {t.get_name()}"
+                for t in asyncio.all_tasks(loop)
+                if t not in tasks.values() and not t.done()
+            ]
+        parts += [
+            f"thread {t.name}"
+            for t in threading.enumerate()
+            if t is not threading.main_thread() and not t.daemon and t.is_alive()
+        ]
+    return ", ".join(parts)
+
+
+class ShutdownWatchdog:
+    """Ends the process if a stop takes longer than its budget, naming what did not finish.
+
+    Armed once stopping starts; a daemon thread, so it also covers what happens after ``run_service``
+    returns (asyncio.run waiting for executor threads, the interpreter joining threads at exit) and a loop
+    blocked by a synchronous call. It is never disarmed: the process is expected to exit within the budget.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._armed = threading.Event()
+
+    def arm(self, budget_s: float, describe: Callable[[], str]) -> None:
+        if self._armed.is_set():
+            return
+        self._armed.set()
+        started = time.monotonic()
+
+        def watch() -> None:
+            time.sleep(budget_s)
+            try:
+                left = describe() or "nothing named (a blocking call or the interpreter's exit)"
+            except Exception as exc:  # the exit matters more than the description
+                left = f"(could not describe: {exc})"
+            log.error(
+                "%s did not stop within %.1f s of the stop signal; did not finish: %s; exiting with code %d",
+                self.name,
+                time.monotonic() - started,
+                left,
+                EXIT_HUNG,
+            )
+            for handler in logging.getLogger().handlers:
+                with contextlib.suppress(Exception):
+                    handler.flush()
+            os._exit(EXIT_HUNG)
+
+        threading.Thread(target=watch, name=f"{self.name}-shutdown-watchdog", daemon=True).start()
 
 
 def _settings_help(settings_cls: type[ServiceSettings]) -> str:
@@ -357,7 +484,7 @@ def service_main(
         log.error("%s", exc)  # noqa: TRY400 - a clear one-line error, not a traceback
         return 2
     t0 = time.monotonic()
-    code = asyncio.run(run_service(service, settings))
+    code = asyncio.run(run_service(service, settings, watchdog=ShutdownWatchdog(name)))
     log.info("%s ran for %.1f s", name, time.monotonic() - t0)
     return code
 

@@ -9,7 +9,7 @@ A QoS 1 publish on a topic that must reach a consumer (``MqttSettings.consumer_r
 identities by default) is sent again while the broker answers its PUBACK with reason code 16 "no matching
 subscribers" (MQTT v5 3.4.2.1): the broker accepted it and delivered it to nobody. That happens after a
 broker restart until the consumers have resubscribed (Mosquitto before 2.0.12 does not restore ``$share``
-subscriptions of persistent sessions from its persistence file). See docs/RELIABILITY.md.
+subscriptions of persistent sessions from its persistence file). See docs/SECURITY.md.
 """
 
 from __future__ import annotations

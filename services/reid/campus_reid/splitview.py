@@ -80,7 +80,8 @@ INPUT_MULTIPLE = 32
 #: The benchmark's reid settings: the camera config defaults with a travel window for a 64-column gap and a
 #: stricter top-k threshold. Tuned on this sequence (the only footage here with identities), so the numbers
 #: are optimistic: with ``min_similarity`` 0.6 two look-alikes walking together swap identities (precision
-#: 0.75 / recall 0.56 on the same detections); from 0.75 to 0.82 the result is flat (0.92 / 0.75).
+#: 0.93 / recall 0.81 on one run's cached detections, with the tracker's appearance veto); from 0.70 to 0.82
+#: the links are the same (1.00 / 0.875), at 0.85 one fewer.
 SPLIT_REID = ReidSettings(max_travel_s=12.0, min_similarity=0.78, margin=0.05)
 #: Crossing points (foot row / frame height along the vertical lines) further apart than this do not match:
 #: the benchmark's stand-in for a campus map check (the wire has no crossing point yet).

@@ -217,10 +217,18 @@ def main() -> int:
             for a, b in zip(samples[labels[2]], samples[labels[3]], strict=True)
         ]
     )
-    process_ratio_edge = _med(
+
+    def process_ms_per_frame(run: dict[str, Any]) -> float:
+        # whole process, start-up included, without the floor measurement it does after its run
+        floor_s = (FLOOR_RUNS + 1) * float(run["session_floor_ms"]) / 1000.0
+        return (float(run["process_s"]) - floor_s) * 1000.0 / float(run["frames"])
+
+    ours_edge, plain_edge = samples[labels[2]], samples[labels[3]]
+    process_ratio_edge = _med([process_ms_per_frame(r) / float(r["session_floor_ms"]) for r in ours_edge])
+    process_ratio_edge_plain_floor = _med(
         [
-            float(s["process_s"]) * 1000.0 / float(s["frames"]) / float(s["session_floor_ms"])
-            for s in samples[labels[2]]
+            process_ms_per_frame(a) / float(b["session_floor_ms"])
+            for a, b in zip(ours_edge, plain_edge, strict=True)
         ]
     )
     m_default, m_edge = scores[labels[0]], scores[labels[2]]
@@ -241,8 +249,9 @@ def main() -> int:
         f"| edge: MOTA >= 80, IDF1 >= 75 | {m_edge[0]:.2f} / {m_edge[1]:.2f} "
         f"| {met(m_edge[0] >= 80 and m_edge[1] >= 75)} |",
         f"| edge: steady per-frame <= 1.3x bare session.run | {edge_ratio:.2f}x | {met(edge_ratio <= 1.3)} |",
-        f"| edge: whole process per frame <= 1.4x bare session.run | {process_ratio_edge:.2f}x "
-        f"| {met(process_ratio_edge <= 1.4)} |",
+        "| edge: whole process per frame (start-up included) <= 1.4x bare session.run (the check's "
+        f"allowance) | {process_ratio_edge:.2f}x our floor, {process_ratio_edge_plain_floor:.2f}x the plain "
+        f"script's floor (its own session) | {met(process_ratio_edge <= 1.4)} |",
         f"| detector process peak RSS < 300 MiB | {rss:.0f} MiB | {met(rss < 300)} |",
         "",
         f"- ours / plain FPS at the default input ({labels[1].split(', ')[1]}): {fps_ratio_default:.2f}x "

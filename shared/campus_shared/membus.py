@@ -18,6 +18,7 @@ import aiomqtt
 
 from campus_shared.errors import TransportError
 from campus_shared.mqtt import (
+    ClearedHandler,
     InvalidHandler,
     LastWill,
     M,
@@ -99,8 +100,15 @@ class MemoryBus(MqttBus):
     def subscriptions(self) -> list[Subscription[Envelope]]:
         return self._subs
 
-    def subscribe(self, topic: Topic[M], *, on_invalid: InvalidHandler | None = None) -> Subscription[M]:
-        sub = super().subscribe(topic, on_invalid=on_invalid)
+    def subscribe(
+        self,
+        topic: Topic[M],
+        *,
+        on_invalid: InvalidHandler | None = None,
+        on_cleared: ClearedHandler | None = None,
+        manual_ack: bool = False,
+    ) -> Subscription[M]:
+        sub = super().subscribe(topic, on_invalid=on_invalid, on_cleared=on_cleared, manual_ack=manual_ack)
         if self.connected:
             task = asyncio.get_running_loop().create_task(self.broker.replay_retained(sub))  # type: ignore[arg-type]
             self._pending.add(task)

@@ -5,11 +5,21 @@ Subscriptions are typed by their ``Topic``; each has its own bounded queue: QoS 
 message when full (counted), QoS 1 streams apply back-pressure instead of dropping. A payload that does not
 decode is counted, logged once in a while with its topic, and skipped; the bus never dies of bad input.
 
-A QoS 1 publish on a topic that must reach a consumer (``MqttSettings.consumer_required``: handoffs and
-identities by default) is sent again while the broker answers its PUBACK with reason code 16 "no matching
-subscribers" (MQTT v5 3.4.2.1): the broker accepted it and delivered it to nobody. That happens after a
-broker restart until the consumers have resubscribed (Mosquitto before 2.0.12 does not restore ``$share``
-subscriptions of persistent sessions from its persistence file). See docs/SECURITY.md.
+A QoS 1 publish on a topic that must reach a consumer (``MqttSettings.consumer_required``: handoffs,
+identities and events by default) is sent again while the broker answers its PUBACK with reason code 16
+"no matching subscribers" (MQTT v5 3.4.2.1): the broker accepted it and delivered it to nobody. That
+happens after a broker restart until the consumers have resubscribed (Mosquitto before 2.0.12 does not
+restore ``$share`` subscriptions of persistent sessions from its persistence file). See docs/SECURITY.md.
+
+Acknowledgements: the bus acknowledges (PUBACK) an incoming QoS 1 message when it has been routed, unless a
+subscription made with ``manual_ack=True`` took it: then the consumer calls ``Delivery.ack()`` once the
+message is handled (at-least-once: a message still unacknowledged when the process dies or the connection
+drops is sent again by the broker to a persistent session, so its handler must be idempotent). paho-mqtt 2.x
+has ``manual_ack``; aiomqtt 2.5 does not expose it, so ``_Client`` switches it on for every message and the
+bus acks each one itself. A message matched by several subscriptions is acked when every manual one acked.
+An ack is sent only on the connection the message came on (message ids are per connection); an ack whose
+connection is gone is counted as ``mqtt_ack_stale`` (the broker redelivers that message). An empty payload
+is a cleared retained message (``mqtt_cleared``), not an invalid one; it is given to ``on_cleared``.
 """
 
 from __future__ import annotations
@@ -68,23 +78,65 @@ class MqttSettings(BaseModel):
     queue_size: int = Field(256, ge=1, description="per QoS 0 subscription, oldest dropped when full")
     reliable_queue_size: int = Field(10_000, ge=1, description="per QoS 1 subscription, back-pressure")
     consumer_required: tuple[str, ...] = Field(
-        ("reid/handoffs", "cameras/+/identity"),
+        ("reid/handoffs", "cameras/+/identity", "cameras/+/events"),
         description="topic filters under topic_root whose QoS 1 publishes are sent again while the broker "
-        "reports no matching subscriber (up to publish_timeout_s; then counted as unrouted)",
+        "reports no matching subscriber (up to publish_timeout_s; then counted as unrouted): handoffs "
+        "(reid), identities (tracker), events (ingest)",
     )
     close_timeout_s: float = Field(3.0, gt=0, description="longest wait for a clean disconnect on close")
 
 
+class PendingAck:
+    """The acknowledgement of one incoming QoS 1/2 message: sent once, when every holder has released it,
+    and only if the connection it came on is still the bus's current one."""
+
+    __slots__ = ("_bus", "_client", "_holders", "_mid", "_qos")
+
+    def __init__(self, bus: MqttBus, client: _Client, mid: int, qos: int) -> None:
+        self._bus = bus
+        self._client = client
+        self._mid = mid
+        self._qos = qos
+        self._holders = 1
+
+    def hold(self) -> None:
+        self._holders += 1
+
+    def release(self) -> None:
+        if self._holders <= 0:
+            return
+        self._holders -= 1
+        if self._holders == 0:
+            self._bus._send_ack(self._client, self._mid, self._qos)
+
+    @property
+    def done(self) -> bool:
+        return self._holders <= 0
+
+
 @dataclass(frozen=True, slots=True)
 class Delivery(Generic[M]):
-    """A decoded message with the topic it came on."""
+    """A decoded message with the topic it came on.
+
+    From a ``manual_ack`` subscription, call ``ack()`` once the message is handled (stored, published); a
+    delivery never acked is sent again by the broker after a reconnect (persistent sessions). ``ack()`` is
+    idempotent and a no-op for QoS 0 and for other subscriptions (acked on arrival)."""
 
     topic: str
     message: M
     retain: bool
+    pending_ack: PendingAck | None = field(default=None, repr=False, compare=False)
+    _acked: list[bool] = field(default_factory=lambda: [False], repr=False, compare=False)
+
+    def ack(self) -> None:
+        if self.pending_ack is None or self._acked[0]:
+            return
+        self._acked[0] = True
+        self.pending_ack.release()
 
 
 InvalidHandler = Callable[[str, bytes, MessageError], None]
+ClearedHandler = Callable[[str], None]
 
 
 @dataclass
@@ -92,15 +144,27 @@ class SubscriptionStats:
     retained_skipped: int = 0
     received: int = 0
     invalid: int = 0
+    #: Empty payloads: a retained message cleared (or an empty publish), neither valid nor invalid.
+    cleared: int = 0
     dropped: int = 0
 
 
 class Subscription(Generic[M]):
     """A typed subscription; iterate it (``async for d in sub``) or ``await sub.get()``."""
 
-    def __init__(self, topic: Topic[M], maxsize: int, on_invalid: InvalidHandler | None) -> None:
+    def __init__(
+        self,
+        topic: Topic[M],
+        maxsize: int,
+        on_invalid: InvalidHandler | None,
+        *,
+        manual_ack: bool = False,
+        on_cleared: ClearedHandler | None = None,
+    ) -> None:
         self.topic = topic
         self.stats = SubscriptionStats()
+        self.manual_ack = manual_ack and topic.qos > 0
+        self._on_cleared = on_cleared
         self._drop_oldest = topic.qos == 0
         self._maxsize = maxsize
         self._items: deque[Delivery[M]] = deque()
@@ -118,11 +182,21 @@ class Subscription(Generic[M]):
     def matches(self, topic_name: str) -> bool:
         return aiomqtt.Topic(topic_name).matches(self.filter)
 
-    async def _offer(self, topic_name: str, payload: bytes, retain: bool) -> None:
+    async def _offer(
+        self, topic_name: str, payload: bytes, retain: bool, pending: PendingAck | None = None
+    ) -> None:
+        """Decode and queue one message; ``pending`` is held by the queued delivery of a ``manual_ack``
+        subscription until the consumer acks it (a message this subscription skips is not held)."""
         if retain and self.shared:
             # MQTT v5 (4.8.2) sends no retained messages to shared subscriptions, but Mosquitto 2.0 does:
             # every member would get the same stale copy. Drop them here.
             self.stats.retained_skipped += 1
+            return
+        if not payload:
+            # A retained message cleared (the config API deletes a camera this way): nothing to decode.
+            self.stats.cleared += 1
+            if self._on_cleared is not None:
+                self._on_cleared(topic_name)
             return
         self.stats.received += 1
         try:
@@ -143,7 +217,10 @@ class Subscription(Generic[M]):
             else:
                 self._space.clear()
                 await self._space.wait()
-        self._items.append(Delivery(topic_name, message, retain))
+        held = pending if self.manual_ack else None
+        if held is not None:
+            held.hold()
+        self._items.append(Delivery(topic_name, message, retain, held))
         self._ready.set()
 
     async def get(self) -> Delivery[M]:
@@ -183,6 +260,10 @@ class BusStats:
     #: QoS 1 publishes of a consumer-required topic that still had no subscriber at their deadline.
     publish_unrouted: int = 0
     unrouted: int = 0
+    #: Acknowledgements of incoming QoS 1 messages sent (on arrival, or by a consumer after handling).
+    acked: int = 0
+    #: Acks not sent because the connection the message came on is gone (the broker redelivers it).
+    ack_stale: int = 0
     subscriptions: list[Subscription[Envelope]] = field(default_factory=list)
 
     def totals(self) -> dict[str, float]:
@@ -194,6 +275,9 @@ class BusStats:
             "mqtt_publish_unrouted": float(self.publish_unrouted),
             "mqtt_received": float(sum(s.stats.received for s in self.subscriptions)),
             "mqtt_invalid": float(sum(s.stats.invalid for s in self.subscriptions)),
+            "mqtt_cleared": float(sum(s.stats.cleared for s in self.subscriptions)),
+            "mqtt_acked": float(self.acked),
+            "mqtt_ack_stale": float(self.ack_stale),
             "mqtt_queue_dropped": float(sum(s.stats.dropped for s in self.subscriptions)),
         }
 
@@ -223,11 +307,21 @@ class _Client(aiomqtt.Client):
     """``aiomqtt.Client`` that also tells whether the broker routed a QoS 1 publish to any subscriber.
 
     aiomqtt (2.5) drops the PUBACK reason code; ``publish_routed`` is its ``publish`` (same private helpers,
-    pinned in requirements.lock) plus the reason code that ``_on_publish`` records per message id."""
+    pinned in requirements.lock) plus the reason code that ``_on_publish`` records per message id.
+
+    It also turns on paho's ``manual_ack`` (aiomqtt 2.5 has no option for it): paho then sends no PUBACK
+    by itself, and the bus acks every incoming QoS >= 1 message with ``ack`` (see ``PendingAck``)."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._puback_codes: dict[int, int] = {}
+        self._client.manual_ack_set(True)
+
+    def ack(self, mid: int, qos: int) -> None:
+        """Acknowledge incoming message ``mid`` (PUBACK for QoS 1, PUBCOMP for QoS 2)."""
+        rc = self._client.ack(mid, qos)
+        if rc != mqtt.MQTT_ERR_SUCCESS:
+            raise aiomqtt.MqttCodeError(rc, f"could not acknowledge message {mid}")
 
     def _on_publish(self, client: Any, userdata: Any, mid: int, reason_code: Any, properties: Any) -> None:
         self._puback_codes[mid] = int(getattr(reason_code, "value", 0) or 0)
@@ -280,10 +374,23 @@ class MqttBus:
         self._run_task: asyncio.Task[None] | None = None
 
     # -- subscriptions -------------------------------------------------------------------------------
-    def subscribe(self, topic: Topic[M], *, on_invalid: InvalidHandler | None = None) -> Subscription[M]:
-        """Register a subscription (made now if connected, and again after every reconnect)."""
+    def subscribe(
+        self,
+        topic: Topic[M],
+        *,
+        on_invalid: InvalidHandler | None = None,
+        on_cleared: ClearedHandler | None = None,
+        manual_ack: bool = False,
+    ) -> Subscription[M]:
+        """Register a subscription (made now if connected, and again after every reconnect).
+
+        ``manual_ack``: a QoS 1 message is acknowledged to the broker only when the consumer calls
+        ``Delivery.ack()`` (at-least-once handling; otherwise it is acked on arrival). ``on_cleared`` is
+        called with the topic of an empty payload (a cleared retained message)."""
         size = self.settings.queue_size if topic.qos == 0 else self.settings.reliable_queue_size
-        sub: Subscription[M] = Subscription(topic, size, on_invalid)
+        sub: Subscription[M] = Subscription(
+            topic, size, on_invalid, manual_ack=manual_ack, on_cleared=on_cleared
+        )
         self._subs.append(sub)  # type: ignore[arg-type]
         self.stats.subscriptions.append(sub)  # type: ignore[arg-type]
         client = self._client
@@ -424,7 +531,10 @@ class MqttBus:
                     log.info("connected to mqtt %s:%d (%d subscriptions)", s.host, s.port, len(self._subs))
                     delay = s.reconnect_min_s
                     async for msg in client.messages:
-                        await self._route(str(msg.topic), _payload_bytes(msg.payload), bool(msg.retain))
+                        pending = PendingAck(self, client, msg.mid, msg.qos) if msg.qos > 0 else None
+                        await self._route(
+                            str(msg.topic), _payload_bytes(msg.payload), bool(msg.retain), pending
+                        )
             except aiomqtt.MqttError as exc:
                 if self.stopping:
                     break
@@ -439,14 +549,33 @@ class MqttBus:
             await asyncio.sleep(sleep_s)
             delay = min(delay * 2, s.reconnect_max_s)
 
-    async def _route(self, topic_name: str, payload: bytes, retain: bool) -> None:
+    async def _route(
+        self, topic_name: str, payload: bytes, retain: bool, pending: PendingAck | None = None
+    ) -> None:
+        """Offer a message to every matching subscription; ``pending`` (its ack) is released here once, so
+        it is sent now unless a manual-ack delivery still holds it. Not released if this is interrupted
+        (the connection is going away; the broker redelivers)."""
         routed = False
         for sub in self._subs:
             if sub.matches(topic_name):
                 routed = True
-                await sub._offer(topic_name, payload, retain)
+                await sub._offer(topic_name, payload, retain, pending)
         if not routed:
             self.stats.unrouted += 1
+        if pending is not None:
+            pending.release()
+
+    def _send_ack(self, client: _Client, mid: int, qos: int) -> None:
+        if client is not self._client or not self._connected.is_set():
+            self.stats.ack_stale += 1
+            return
+        try:
+            client.ack(mid, qos)
+        except aiomqtt.MqttError as exc:
+            self.stats.ack_stale += 1
+            log.info("could not acknowledge message %d (%s); the broker will send it again", mid, exc)
+            return
+        self.stats.acked += 1
 
     async def close(self, *, final: tuple[Topic[M], M] | None = None) -> None:
         """Publish ``final`` (e.g. an ``offline`` status, since a clean disconnect suppresses the last will)

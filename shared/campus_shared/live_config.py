@@ -1,7 +1,8 @@
 """Following a camera's retained config topic: apply only newer revisions, keep the last good one.
 
 ``ConfigFollower`` is the small piece every edge service shares. It is fed raw deliveries (valid
-``ConfigMessage``s and invalid payloads alike) and says what to do; it reads no clock and does no I/O.
+``ConfigMessage``s, invalid payloads and cleared retained messages alike) and says what to do; it reads no
+clock and does no I/O.
 """
 
 from __future__ import annotations
@@ -20,10 +21,12 @@ class ConfigDecision:
     """What to do with an incoming config.
 
     ``apply``: a newer valid revision (``config`` is set). ``ignore``: not newer than the one running.
-    ``reject``: invalid; the last good config stays and ``error`` says why.
+    ``reject``: invalid; the last good config stays and ``error`` says why. ``cleared``: the retained config
+    was cleared (an empty payload: the config API deleted the camera); the last config stays, not an error.
+    Only the first clear in a row says ``cleared`` (to be logged once); repeats say ``ignore``.
     """
 
-    action: Literal["apply", "ignore", "reject"]
+    action: Literal["apply", "ignore", "reject", "cleared"]
     config: CameraConfig | None = None
     revision: int | None = None
     error: str | None = None
@@ -36,6 +39,8 @@ class ConfigFollower:
         self.camera_id = camera_id
         self.current: CameraConfig | None = initial
         self.error: str | None = None
+        #: The retained config was cleared since the last config arrived.
+        self.cleared = False
 
     @property
     def revision(self) -> int | None:
@@ -52,7 +57,15 @@ class ConfigFollower:
             return ConfigDecision("ignore", revision=config.revision)
         self.current = config
         self.error = None
+        self.cleared = False
         return ConfigDecision("apply", config=config, revision=config.revision)
+
+    def offer_cleared(self) -> ConfigDecision:
+        """The retained config was cleared (empty payload): keep running the last config; no error."""
+        if self.cleared:
+            return ConfigDecision("ignore", revision=self.revision)
+        self.cleared = True
+        return ConfigDecision("cleared", revision=self.revision)
 
     def offer_invalid(self, payload: bytes, error: MessageError) -> ConfigDecision:
         """A payload on the config topic failed validation: keep the last good config."""

@@ -425,7 +425,11 @@ class DetectorService:
             decision = self.follower.offer_invalid(payload, error)
             log.warning("%s: keeping revision %s: %s", cam, self.follower.revision, decision.error)
 
-        sub = ctx.bus.subscribe(ctx.topics.config(cam), on_invalid=invalid)
+        def cleared(topic: str) -> None:
+            if self.follower.offer_cleared().action == "cleared":
+                log.info("%s: retained config cleared; keeping revision %s", cam, self.follower.revision)
+
+        sub = ctx.bus.subscribe(ctx.topics.config(cam), on_invalid=invalid, on_cleared=cleared)
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
             decision = self.follower.offer(delivery.message)
             if decision.action == "apply" and decision.config is not None:

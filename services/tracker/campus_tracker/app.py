@@ -100,7 +100,11 @@ class TrackerService:
             decision = cam.follower.offer_invalid(payload, error)
             log.warning("%s: keeping revision %s: %s", cam_id, cam.follower.revision, decision.error)
 
-        sub = ctx.bus.subscribe(ctx.topics.config(cam_id), on_invalid=invalid)
+        def cleared(topic: str) -> None:
+            if cam.follower.offer_cleared().action == "cleared":
+                log.info("%s: retained config cleared; keeping revision %s", cam_id, cam.follower.revision)
+
+        sub = ctx.bus.subscribe(ctx.topics.config(cam_id), on_invalid=invalid, on_cleared=cleared)
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
             decision = cam.follower.offer(delivery.message)
             if decision.action == "apply" and decision.config is not None:

@@ -7,6 +7,13 @@ that camera. For an exit it stores the gallery (TTL = the exit's retention). For
 claims the winner atomically in Redis, logs the decision with its scores, records the outcome (so a
 redelivered entry gets the same answer) and publishes ``identity`` to the entering camera. An entry that
 matches nothing keeps its own global id (``matched=False``). Stateless apart from Redis.
+
+At-least-once: a handoff is acknowledged to the broker only after its outcome is in Redis (an exit stored)
+or published (an entry's identity), or after it was skipped as bad; one that was queued or being handled when
+the process died is sent again by the broker (persistent session: ``MQTT__CLIENT_ID`` and
+``MQTT__SESSION_EXPIRY_S``). Handling one twice is harmless: an exit already stored is stored alike, an exit
+already claimed or superseded is not brought back (the store keeps a tombstone), and an entry already decided
+gets its recorded identity again (same ``message_id``, so consumers can drop the copy).
 """
 
 from __future__ import annotations
@@ -124,30 +131,34 @@ class ReidService:
         topic = ctx.topics.handoffs()
         if self.settings.share_group:
             topic = topic.shared(self.settings.share_group)
-        sub = ctx.bus.subscribe(topic)
+        sub = ctx.bus.subscribe(topic, manual_ack=True)
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
-            await self.handle_reliably(ctx, store, delivery.message, delivery.topic)
+            if await self.handle_reliably(ctx, store, delivery.message, delivery.topic):
+                delivery.ack()
 
     async def handle_reliably(
         self, ctx: ServiceContext, store: GalleryStore, msg: HandoffMessage, topic: str
-    ) -> None:
+    ) -> bool:
         """``handle`` one handoff; a store outage is retried with backoff (the handoff is never dropped
-        while the service runs: the bounded QoS 1 queue pushes back to the broker meanwhile), a bad handoff
-        is counted, logged once in a while and skipped."""
+        while the service runs: unacknowledged handoffs stay with the broker meanwhile), a bad handoff is
+        counted, logged once in a while and skipped. True when it is done with (to be acknowledged); False
+        if the service stopped first (not acknowledged: the broker sends it again)."""
         delay = STORE_RETRY_MIN_S
         while True:
             try:
                 await self.handle(ctx, store, msg)
                 self._store_down = False
-                return
+                return True
             except StoreError as exc:
                 self.stats.store_errors += 1
                 self._store_down = True
                 if ctx.stopping.is_set():
-                    log.exception(
-                        "gallery store unavailable while stopping; handoff %s not handled", msg.message_id
+                    log.warning(
+                        "gallery store unavailable while stopping; handoff %s left unacknowledged (%s)",
+                        msg.message_id,
+                        exc,
                     )
-                    return
+                    return False
                 log.warning(
                     "gallery store unavailable (%s); retrying handoff %s in %.1f s",
                     exc,
@@ -160,7 +171,7 @@ class ReidService:
                 self.stats.bad += 1
                 if self.stats.bad % LOG_EVERY_BAD == 1:
                     log.warning("skipping handoff on %s (%d so far): %s", topic, self.stats.bad, exc)
-                return
+                return True
 
     async def handle(self, ctx: ServiceContext, store: GalleryStore, msg: HandoffMessage) -> None:
         """Store an exit, or match an entry and publish its identity."""

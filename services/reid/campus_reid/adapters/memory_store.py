@@ -1,7 +1,8 @@
 """An in-memory ``GalleryStore`` for one process (the split-view benchmark, tests, the embedded demo).
 
 Same behaviour as the Redis store: retention by time, per-line index, one-to-one claim (one event loop, so
-the check-and-delete in ``claim`` cannot interleave). Not shared between processes.
+the check-and-delete in ``claim`` cannot interleave), an exit claimed or superseded is not stored again by a
+second delivery of its handoff. Not shared between processes.
 """
 
 from __future__ import annotations
@@ -29,10 +30,15 @@ class MemoryGalleryStore:
     def __init__(self, top_n: int = PREFILTER_TOP_N) -> None:
         self._lines: dict[LineKey, dict[str, _Stored]] = {}
         self._decisions: dict[str, str] = {}
+        #: Exits claimed or superseded (kept for the process's life, like the decisions).
+        self._gone: set[str] = set()
         self._top_n = top_n
 
     async def put_exit(self, key: LineKey, exit_gallery: ExitGallery) -> None:
-        """Index an exit under its line (a new array copy is kept)."""
+        """Index an exit under its line (a new array copy is kept); idempotent, and an exit claimed or
+        superseded before is not indexed again."""
+        if exit_gallery.exit_id in self._gone:
+            return
         emb = np.array(exit_gallery.embeddings, dtype=np.float32)
         stored = ExitGallery(
             exit_gallery.exit_id,
@@ -45,8 +51,13 @@ class MemoryGalleryStore:
             exit_gallery.position_norm,
         )
         line = self._lines.setdefault(key, {})
-        for old in [e for e, st in line.items() if st.gallery.global_id == exit_gallery.global_id]:
+        for old in [
+            e
+            for e, st in line.items()
+            if st.gallery.global_id == exit_gallery.global_id and e != exit_gallery.exit_id
+        ]:
             del line[old]  # the newest exit of an identity supersedes its older ones on this line
+            self._gone.add(old)
         line[exit_gallery.exit_id] = _Stored(stored, sketch(emb))
 
     async def candidates(
@@ -69,7 +80,10 @@ class MemoryGalleryStore:
 
     async def claim(self, key: LineKey, exit_id: str) -> bool:
         """Remove the exit; True if it was there."""
-        return self._lines.get(key, {}).pop(exit_id, None) is not None
+        won = self._lines.get(key, {}).pop(exit_id, None) is not None
+        if won:
+            self._gone.add(exit_id)
+        return won
 
     async def get_decision(self, entry_id: str) -> str | None:
         """The recorded outcome of an entry."""

@@ -15,8 +15,11 @@ Layout (``prefix`` defaults to ``campus:reid:v1``):
 - ``{prefix}:line:{camera}:{line}:{model}:gid:{global_id}``: the identity's newest exit there; a newer
   exit of the same identity (left, came back, left again) supersedes the older one.
 
-The claim is a Lua script that deletes the exit key and its index field; only the caller whose ``DEL``
-removed the key wins, so two reid instances can never both take one exit.
+- ``{prefix}:gone:{exit_id}``: a tombstone of an exit claimed or superseded, for the rest of its retention,
+  so that the same exit handoff delivered again (at-least-once) does not bring it back.
+
+The claim is a Lua script that deletes the exit key and its index field and writes the tombstone; only the
+caller whose ``DEL`` removed the key wins, so two reid instances can never both take one exit.
 """
 
 from __future__ import annotations
@@ -56,8 +59,12 @@ return out
 DEFAULT_MAX_CACHED_GALLERIES = 1024
 
 _CLAIM_LUA = """
+local ttl = redis.call('PTTL', KEYS[1])
 local won = redis.call('DEL', KEYS[1])
 redis.call('HDEL', KEYS[2], ARGV[1])
+if won == 1 and ttl > 0 then
+  redis.call('SET', KEYS[3], '1', 'PX', ttl)
+end
 return won
 """
 
@@ -125,11 +132,16 @@ class RedisGalleryStore:
     def _exit_key(self, exit_id: str) -> str:
         return f"{self._prefix}:exit:{exit_id}"
 
+    def _gone_key(self, exit_id: str) -> str:
+        return f"{self._prefix}:gone:{exit_id}"
+
     def _line_key(self, key: LineKey) -> str:
         return f"{self._prefix}:line:{key.camera_id}:{key.line}:{key.model}"
 
     async def put_exit(self, key: LineKey, exit_gallery: ExitGallery) -> None:
-        """Store an exit with a TTL of its retention and index its sketch under its line."""
+        """Store an exit with a TTL of its retention and index its sketch under its line. Idempotent: the
+        same exit stored again changes nothing, and one already claimed or superseded is not stored again
+        (its tombstone lives as long as its retention)."""
         emb = np.ascontiguousarray(exit_gallery.embeddings, dtype=_F16)
         if emb.ndim != 2 or emb.shape[0] == 0:
             raise ReidError(f"exit {exit_gallery.exit_id}: embeddings must be (K, D) with K >= 1")
@@ -151,11 +163,14 @@ class RedisGalleryStore:
         lkey = self._line_key(key)
         gkey = f"{lkey}:gid:{exit_gallery.global_id}"
         try:
+            if await self._r.exists(self._gone_key(exit_gallery.exit_id)):
+                return  # delivered again after it was claimed or superseded
             old = await self._r.set(gkey, exit_gallery.exit_id, px=ttl_ms, get=True)
             async with self._r.pipeline(transaction=True) as pipe:
                 if old is not None and bytes(old).decode() != exit_gallery.exit_id:
                     pipe.delete(self._exit_key(bytes(old).decode()))
                     pipe.hdel(lkey, bytes(old).decode())
+                    pipe.set(self._gone_key(bytes(old).decode()), b"1", px=ttl_ms)
                 pipe.hset(ekey, mapping={"meta": json.dumps(meta), "emb": emb.tobytes()})
                 pipe.pexpire(ekey, ttl_ms)
                 pipe.hset(lkey, exit_gallery.exit_id, field)
@@ -291,9 +306,10 @@ class RedisGalleryStore:
             raise StoreError(f"cannot prune the exit index: {exc}") from exc
 
     async def claim(self, key: LineKey, exit_id: str) -> bool:
-        """Delete the exit atomically; True only for the caller that removed it."""
+        """Delete the exit atomically (leaving its tombstone); True only for the caller that removed it."""
+        keys = [self._exit_key(exit_id), self._line_key(key), self._gone_key(exit_id)]
         try:
-            won = await self._claim(keys=[self._exit_key(exit_id), self._line_key(key)], args=[exit_id])
+            won = await self._claim(keys=keys, args=[exit_id])
         except RedisError as exc:
             raise StoreError(f"cannot claim exit {exit_id}: {exc}") from exc
         return bool(int(won))

@@ -19,7 +19,8 @@ has ``manual_ack``; aiomqtt 2.5 does not expose it, so ``_Client`` switches it o
 bus acks each one itself. A message matched by several subscriptions is acked when every manual one acked.
 An ack is sent only on the connection the message came on (message ids are per connection); an ack whose
 connection is gone is counted as ``mqtt_ack_stale`` (the broker redelivers that message). An empty payload
-is a cleared retained message (``mqtt_cleared``), not an invalid one; it is given to ``on_cleared``.
+on a retained topic is a cleared retained message (``mqtt_cleared``), not an invalid one; it is given to
+``on_cleared``.
 """
 
 from __future__ import annotations
@@ -109,10 +110,6 @@ class PendingAck:
         if self._holders == 0:
             self._bus._send_ack(self._client, self._mid, self._qos)
 
-    @property
-    def done(self) -> bool:
-        return self._holders <= 0
-
 
 @dataclass(frozen=True, slots=True)
 class Delivery(Generic[M]):
@@ -144,7 +141,7 @@ class SubscriptionStats:
     retained_skipped: int = 0
     received: int = 0
     invalid: int = 0
-    #: Empty payloads: a retained message cleared (or an empty publish), neither valid nor invalid.
+    #: Empty payloads on a retained topic: a retained message cleared, neither valid nor invalid.
     cleared: int = 0
     dropped: int = 0
 
@@ -192,8 +189,9 @@ class Subscription(Generic[M]):
             # every member would get the same stale copy. Drop them here.
             self.stats.retained_skipped += 1
             return
-        if not payload:
-            # A retained message cleared (the config API deletes a camera this way): nothing to decode.
+        if not payload and self.topic.retain:
+            # A retained message cleared (the config API deletes a camera this way): nothing to decode. On
+            # a topic that is never retained an empty payload is just invalid.
             self.stats.cleared += 1
             if self._on_cleared is not None:
                 self._on_cleared(topic_name)

@@ -253,9 +253,11 @@ def _prefix(service: str) -> str:
 
 
 def counted(service: str, kind: str, topic: Topic[Any], payload: bytes) -> bool:
-    """Whether ``service`` must count ``payload`` on ``topic`` as invalid. An empty payload on a config
-    topic clears the retained config (a deleted camera): the ingest service handles it as such."""
-    if service == "ingest" and kind == "config" and payload == b"":
+    """Whether ``service`` must count ``payload`` on ``topic`` as invalid. An empty payload on a retained
+    topic clears the retained message (on a config topic: a deleted camera): the services on
+    ``campus_shared.mqtt`` count it as ``mqtt_cleared``; the ingest service (its own consumer) does so on
+    config topics."""
+    if payload == b"" and topic.retain and (service != "ingest" or kind == "config"):
         return False
     return is_invalid(topic, payload)
 

@@ -52,6 +52,12 @@ async def test_an_empty_payload_is_counted_as_cleared_not_invalid() -> None:
     assert got.message.config.revision == 3
 
 
+async def test_an_empty_payload_on_a_topic_never_retained_is_invalid() -> None:
+    sub = Subscription(T.events("cam1"), 10, None)
+    await sub._offer(T.events("cam1").name, b"", retain=False)
+    assert (sub.stats.invalid, sub.stats.cleared) == (1, 0)
+
+
 def test_a_follower_keeps_its_config_when_the_retained_config_is_cleared() -> None:
     follower = ConfigFollower("cam1")
     assert follower.offer(config(2)).action == "apply"

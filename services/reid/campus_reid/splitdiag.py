@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-from collections import Counter, defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from campus_reid.core.splitscore import MIN_LINK_FRAMES, Rows, frame_matches, view_rows
+from campus_reid.core.splitscore import Rows, link_scores, view_rows
 from campus_reid.splitview import Cols, parse_cols, read_gt
 
 #: A track "covers" a person when at least this many of its frames match them.
@@ -51,24 +50,6 @@ def _read_mot(path: Path) -> Rows:
     return Rows(a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), boxes)
 
 
-def _linked_people(gt_views: tuple[Rows, Rows], hyp_views: tuple[Rows, Rows]) -> set[int]:
-    """The true people with a right link in the written files (the check of ``splitscore.link_scores``)."""
-    part: list[dict[int, Counter[int]]] = []
-    for gt, hyp in zip(gt_views, hyp_views, strict=True):
-        counts: dict[int, Counter[int]] = defaultdict(Counter)
-        for _, true_id, pred_id in frame_matches(gt, hyp):
-            counts[pred_id][true_id] += 1
-        part.append(counts)
-    out: set[int] = set()
-    for pred_id in set(part[0]) & set(part[1]):
-        a, b = part[0][pred_id], part[1][pred_id]
-        if min(sum(a.values()), sum(b.values())) < MIN_LINK_FRAMES:
-            continue
-        if a.most_common(1)[0][0] == b.most_common(1)[0][0]:
-            out.add(a.most_common(1)[0][0])
-    return out
-
-
 def diagnose(report_dir: Path, gt_path: Path, west: Cols, east: Cols) -> list[str]:
     """The run's lines (one block per person seen in both views)."""
     report: dict[str, Any] = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
@@ -87,7 +68,7 @@ def diagnose(report_dir: Path, gt_path: Path, west: Cols, east: Cols) -> list[st
             if n >= MIN_COVER_FRAMES:
                 covering.setdefault(int(person), []).append(key)
     hyp = {cam: _read_mot(report_dir / f"{cam}.txt") for cam in ("west", "east")}
-    linked_people = _linked_people((views["west"], views["east"]), (hyp["west"], hyp["east"]))
+    linked_people = link_scores((views["west"], views["east"]), (hyp["west"], hyp["east"])).linked_ids
     lines: list[str] = []
     linked = 0
     for person in both:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from campus_reid.core.splitscore import Rows
-from campus_reid.splitdiag import _linked_people, _segments
+from campus_reid.core.splitscore import Rows, link_scores
+from campus_reid.splitdiag import _segments
 from campus_reid.splitview import visit_ids
 
 
@@ -42,10 +42,10 @@ def test_diag_links_follow_the_benchmark_check() -> None:
     ge = _rows([(f, 1, 300.0) for f in range(20, 30)] + [(f, 2, 400.0) for f in range(20, 30)])
     hw = _rows([(f, 7, 10.0) for f in range(1, 11)] + [(f, 8, 100.0) for f in range(1, 11)])
     he = _rows([(f, 7, 300.0) for f in range(20, 30)] + [(f, 9, 400.0) for f in range(20, 30)])
-    assert _linked_people((gw, ge), (hw, he)) == {1}
+    assert link_scores((gw, ge), (hw, he)).linked_ids == {1}
     # a link with fewer than 5 matched frames in a view does not count
     he_short = _rows([(f, 7, 300.0) for f in range(20, 24)] + [(f, 9, 400.0) for f in range(20, 30)])
-    assert _linked_people((gw, ge), (hw, he_short)) == set()
+    assert link_scores((gw, ge), (hw, he_short)).linked_ids == set()
 
 
 def test_segments() -> None:

@@ -139,6 +139,8 @@ class LinkScores:
     right_links: int
     people_both_views: int
     people_linked: int
+    #: The true people with a right link (seen in both views or not).
+    linked_ids: frozenset[int] = frozenset()
 
     @property
     def precision(self) -> float:
@@ -171,7 +173,7 @@ def link_scores(gt_views: tuple[Rows, Rows], hyp_views: tuple[Rows, Rows]) -> Li
         if ta == tb:
             right += 1
             linked_people.add(ta)
-    return LinkScores(links, right, len(seen_both), len(linked_people & seen_both))
+    return LinkScores(links, right, len(seen_both), len(linked_people & seen_both), frozenset(linked_people))
 
 
 def true_view_changes(gt_views: tuple[Rows, Rows]) -> int:

@@ -2,18 +2,24 @@
 
 ``ConfigFollower`` is the small piece every edge service shares. It is fed raw deliveries (valid
 ``ConfigMessage``s, invalid payloads and cleared retained messages alike) and says what to do; it reads no
-clock and does no I/O.
+clock and does no I/O. ``subscribe_config`` wires one to a bus subscription (with its log lines), the same
+for every service that follows a camera's config.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from campus_shared.codec import peek_field
 from campus_shared.config import CameraConfig
 from campus_shared.errors import MessageError
 from campus_shared.schemas.v1 import ConfigMessage
+
+if TYPE_CHECKING:
+    from campus_shared.mqtt import MqttBus, Subscription
+    from campus_shared.topics import Topic
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,3 +83,22 @@ class ConfigFollower:
         shown = "?" if revision is None else str(revision)
         self.error = f"revision {shown} refused: {reason}"
         return ConfigDecision("reject", revision=revision, error=self.error)
+
+
+def subscribe_config(
+    bus: MqttBus, topic: Topic[ConfigMessage], follower: ConfigFollower, log: logging.Logger
+) -> Subscription[ConfigMessage]:
+    """Subscribe to a camera's config topic with ``follower`` told of invalid payloads (last good config
+    kept, logged) and of a cleared retained config (last config kept, logged once); the valid messages
+    come from the returned subscription, for the caller to ``offer``."""
+    cam = follower.camera_id
+
+    def invalid(topic_name: str, payload: bytes, error: MessageError) -> None:
+        decision = follower.offer_invalid(payload, error)
+        log.warning("%s: keeping revision %s: %s", cam, follower.revision, decision.error)
+
+    def cleared(topic_name: str) -> None:
+        if follower.offer_cleared().action == "cleared":
+            log.info("%s: retained config cleared; keeping revision %s", cam, follower.revision)
+
+    return bus.subscribe(topic, on_invalid=invalid, on_cleared=cleared)

@@ -5,8 +5,8 @@ Subscriptions are typed by their ``Topic``; each has its own bounded queue: QoS 
 message when full (counted), QoS 1 streams apply back-pressure instead of dropping. A payload that does not
 decode is counted, logged once in a while with its topic, and skipped; the bus never dies of bad input.
 
-A QoS 1 publish on a topic that must reach a consumer (``MqttSettings.consumer_required``: handoffs,
-identities and events by default) is sent again while the broker answers its PUBACK with reason code 16
+A QoS 1 publish on a topic that must reach a consumer (``MqttSettings.consumer_required``: handoffs
+and identities by default) is sent again while the broker answers its PUBACK with reason code 16
 "no matching subscribers" (MQTT v5 3.4.2.1): the broker accepted it and delivered it to nobody. That
 happens after a broker restart until the consumers have resubscribed (Mosquitto before 2.0.12 does not
 restore ``$share`` subscriptions of persistent sessions from its persistence file). See docs/SECURITY.md.

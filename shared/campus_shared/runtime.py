@@ -299,22 +299,18 @@ async def run_service(
                 failed = True
                 log.error("%s: %s task crashed", name, task_name, exc_info=task.exception())
         if watchdog is not None:
-            watchdog.arm(settings.grace_s + SHUTDOWN_BUDGET_S, lambda: _unfinished(tasks, loop))
+            watchdog.arm(
+                settings.grace_s + shutdown_budget_s(settings.mqtt), lambda: _unfinished(tasks, loop)
+            )
         log.info("%s stopping: draining for up to %.1f s", name, settings.grace_s)
         # every step has its own deadline; what does not finish in time is named and left behind
         if not await _finish(tasks["work"], settings.grace_s):
             log.warning(
                 "%s did not finish draining within %.1f s: cancelling its work", name, settings.grace_s
             )
-            tasks["work"].cancel()
-            if not await _finish(tasks["work"], CANCEL_WAIT_S):
-                log.error("%s: work did not finish %.1f s after cancel; leaving it", name, CANCEL_WAIT_S)
+            await _cancel(name, "work", tasks["work"])
         for task_name in ("heartbeat", "commands"):
-            tasks[task_name].cancel()
-            if not await _finish(tasks[task_name], CANCEL_WAIT_S):
-                log.error(
-                    "%s: %s did not finish %.1f s after cancel; leaving it", name, task_name, CANCEL_WAIT_S
-                )
+            await _cancel(name, task_name, tasks[task_name])
         final = status_message(ctx, service, "offline", heartbeat_s=settings.heartbeat_s)
         try:
             async with asyncio.timeout(FINAL_STATUS_S + 0.5):
@@ -348,12 +344,27 @@ async def run_service(
 CANCEL_WAIT_S = 1.0
 #: Seconds the final ``offline`` status may take to be acknowledged.
 FINAL_STATUS_S = 2.0
-#: What the shutdown may take after the grace time, seconds: the cancels, the offline status, the
-#: disconnect (``MqttSettings.close_timeout_s``, 3 s by default) and the process exit; then the watchdog
-#: ends the process.
-SHUTDOWN_BUDGET_S = 3 * CANCEL_WAIT_S + FINAL_STATUS_S + 0.5 + 3.0 + 2.0
+#: Seconds left for the process exit itself (threads joined, logs flushed) in the shutdown budget.
+EXIT_MARGIN_S = 2.0
+
+
+def shutdown_budget_s(mqtt: MqttSettings) -> float:
+    """What the stop may take after the grace time, seconds: the three cancels, the offline status, the
+    disconnect (``mqtt.close_timeout_s``) and the process exit; then the watchdog ends the process."""
+    return 3 * CANCEL_WAIT_S + FINAL_STATUS_S + 0.5 + mqtt.close_timeout_s + EXIT_MARGIN_S
+
+
+#: The shutdown budget with the default MQTT settings (10.5 s).
+SHUTDOWN_BUDGET_S = shutdown_budget_s(MqttSettings())
 #: Exit code of a process the shutdown watchdog ended.
 EXIT_HUNG = 70
+
+
+async def _cancel(service: str, task_name: str, task: asyncio.Task[Any]) -> None:
+    """Cancel ``task`` and give it ``CANCEL_WAIT_S`` to end; if it does not, log it and leave it behind."""
+    task.cancel()
+    if not await _finish(task, CANCEL_WAIT_S):
+        log.error("%s: %s did not finish %.1f s after cancel; leaving it", service, task_name, CANCEL_WAIT_S)
 
 
 async def _finish(task: asyncio.Task[Any], timeout_s: float) -> bool:

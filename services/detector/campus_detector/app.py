@@ -25,8 +25,8 @@ import numpy as np
 import numpy.typing as npt
 from campus_shared.codec import encode_embeddings
 from campus_shared.config import PERSON_CLASS, CameraConfig
-from campus_shared.errors import CampusError, ConfigError, MessageError
-from campus_shared.live_config import ConfigFollower
+from campus_shared.errors import CampusError, ConfigError
+from campus_shared.live_config import ConfigFollower, subscribe_config
 from campus_shared.runtime import RateMeter, ServiceContext, StatusFields, next_or_stop, utc_now
 from campus_shared.schemas.v1 import CommandMessage, Detection, DetectionsMessage, SnapshotMessage
 
@@ -421,15 +421,7 @@ class DetectorService:
     async def _follow_config(self, ctx: ServiceContext) -> None:
         cam = self.settings.camera_id
 
-        def invalid(topic: str, payload: bytes, error: MessageError) -> None:
-            decision = self.follower.offer_invalid(payload, error)
-            log.warning("%s: keeping revision %s: %s", cam, self.follower.revision, decision.error)
-
-        def cleared(topic: str) -> None:
-            if self.follower.offer_cleared().action == "cleared":
-                log.info("%s: retained config cleared; keeping revision %s", cam, self.follower.revision)
-
-        sub = ctx.bus.subscribe(ctx.topics.config(cam), on_invalid=invalid, on_cleared=cleared)
+        sub = subscribe_config(ctx.bus, ctx.topics.config(cam), self.follower, log)
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
             decision = self.follower.offer(delivery.message)
             if decision.action == "apply" and decision.config is not None:

@@ -13,8 +13,8 @@ import time
 from dataclasses import dataclass, field
 
 from campus_shared.config import CameraConfig
-from campus_shared.errors import CampusError, ConfigError, MessageError
-from campus_shared.live_config import ConfigFollower
+from campus_shared.errors import CampusError, ConfigError
+from campus_shared.live_config import ConfigFollower, subscribe_config
 from campus_shared.runtime import RateMeter, ServiceContext, StatusFields, next_or_stop, utc_now
 from campus_shared.schemas.v1 import CommandMessage
 
@@ -96,15 +96,7 @@ class TrackerService:
     async def _follow_config(self, ctx: ServiceContext, cam_id: str) -> None:
         cam = self._cams[cam_id]
 
-        def invalid(topic: str, payload: bytes, error: MessageError) -> None:
-            decision = cam.follower.offer_invalid(payload, error)
-            log.warning("%s: keeping revision %s: %s", cam_id, cam.follower.revision, decision.error)
-
-        def cleared(topic: str) -> None:
-            if cam.follower.offer_cleared().action == "cleared":
-                log.info("%s: retained config cleared; keeping revision %s", cam_id, cam.follower.revision)
-
-        sub = ctx.bus.subscribe(ctx.topics.config(cam_id), on_invalid=invalid, on_cleared=cleared)
+        sub = subscribe_config(ctx.bus, ctx.topics.config(cam_id), cam.follower, log)
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
             decision = cam.follower.offer(delivery.message)
             if decision.action == "apply" and decision.config is not None:

@@ -10,68 +10,22 @@ import uuid
 from collections.abc import AsyncIterator
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
 import pytest
 from campus_reid.adapters.memory_store import MemoryGalleryStore
 from campus_reid.adapters.redis_store import RedisGalleryStore
 from campus_reid.app import ReidService
 from campus_reid.core.ports import GalleryStore, LineKey
 from campus_reid.settings import ReidServiceSettings
-from campus_shared.codec import encode_embeddings
-from campus_shared.config import LineRef
-from campus_shared.schemas.v1 import Envelope, HandoffMessage, IdentityMessage
-from campus_shared.topics import Topic, TopicTree
+from campus_shared.schemas.v1 import HandoffMessage
+
+from tests.support.reid_fakes import T0, FakeContext, handoff, person
 
 pytestmark = pytest.mark.integration
 
-T0 = dt.datetime(2026, 3, 2, 9, 0, tzinfo=dt.UTC)
-DIM = 64
 
-
-class _Bus:
-    def __init__(self) -> None:
-        self.identities: list[IdentityMessage] = []
-
-    async def publish(self, topic: Topic[Any], message: Envelope) -> None:
-        assert isinstance(message, IdentityMessage)
-        self.identities.append(message)
-
-
-class _Ctx:
-    def __init__(self) -> None:
-        self.topics = TopicTree("campus/v1")
-        self.bus = _Bus()
-        self.seq = 0
-
-    def envelope(self, stream: str, camera_id: str | None, captured_at: dt.datetime) -> dict[str, Any]:
-        self.seq += 1
-        return {"camera_id": camera_id, "seq": self.seq, "captured_at": captured_at, "producer": "reid/t"}
-
-
-def _person(seed: int) -> npt.NDArray[np.float32]:
-    rng = np.random.default_rng(seed)
-    return (rng.standard_normal((1, DIM)) + 0.3 * rng.standard_normal((10, DIM))).astype(np.float32)
-
-
-def _handoff(kind: str, track: int, person: int, at_s: float, camera: str | None = None) -> HandoffMessage:
+def _handoff(kind: str, track: int, who: int, at_s: float, camera: str | None = None) -> HandoffMessage:
     camera = camera or ("west" if kind == "exit" else "east")
-    other = "east" if camera == "west" else "west"
-    return HandoffMessage(
-        camera_id=camera,
-        captured_at=T0 + dt.timedelta(seconds=at_s),
-        producer="tracker/t",
-        kind=kind,
-        track_id=track,
-        global_id=f"{camera}-{track}-1",
-        line="edge",
-        associated=(LineRef(camera_id=other, line="edge"),),
-        retention_s=3600.0,
-        embedding_model="m",
-        embedding_dim=DIM,
-        embedding_count=10,
-        embeddings_f16_b64=encode_embeddings(_person(person)),
-    )
+    return handoff(kind, camera, track, person(who), at_s, retention_s=3600.0)
 
 
 @pytest.fixture(params=["redis", "memory"])
@@ -92,38 +46,38 @@ async def _handle(svc: ReidService, ctx: Any, store: GalleryStore, *msgs: Handof
 
 
 async def test_an_exit_delivered_again_after_its_claim_is_not_matched_twice(store: GalleryStore) -> None:
-    svc, ctx = ReidService(ReidServiceSettings(instance="t")), _Ctx()
-    exit_1 = _handoff("exit", 1, person=1, at_s=0.0)
-    await _handle(svc, ctx, store, exit_1, _handoff("entry", 7, person=1, at_s=5.0))
+    svc, ctx = ReidService(ReidServiceSettings(instance="t")), FakeContext()
+    exit_1 = _handoff("exit", 1, who=1, at_s=0.0)
+    await _handle(svc, ctx, store, exit_1, _handoff("entry", 7, who=1, at_s=5.0))
     await _handle(svc, ctx, store, exit_1)  # redelivered after the entry took it
-    await _handle(svc, ctx, store, _handoff("entry", 8, person=1, at_s=6.0))
+    await _handle(svc, ctx, store, _handoff("entry", 8, who=1, at_s=6.0))
     got = [(i.track_id, i.global_id, i.matched) for i in ctx.bus.identities]
     assert got == [(7, "west-1-1", True), (8, "east-8-1", False)]
 
 
 async def test_an_exit_delivered_twice_is_one_candidate(store: GalleryStore) -> None:
-    svc, ctx = ReidService(ReidServiceSettings(instance="t")), _Ctx()
-    exit_1 = _handoff("exit", 1, person=1, at_s=0.0)
+    svc, ctx = ReidService(ReidServiceSettings(instance="t")), FakeContext()
+    exit_1 = _handoff("exit", 1, who=1, at_s=0.0)
     await _handle(svc, ctx, store, exit_1, exit_1)
     keys = (LineKey("west", "edge", "m"),)
-    candidates = await store.candidates(keys, _person(1), (T0 + dt.timedelta(seconds=1)).timestamp())
+    candidates = await store.candidates(keys, person(1), (T0 + dt.timedelta(seconds=1)).timestamp())
     assert [c.exit_id for c in candidates] == [exit_1.message_id]
 
 
 async def test_a_superseded_exit_delivered_again_does_not_come_back(store: GalleryStore) -> None:
-    svc, ctx = ReidService(ReidServiceSettings(instance="t")), _Ctx()
-    older = _handoff("exit", 1, person=1, at_s=0.0)
-    newer = _handoff("exit", 1, person=1, at_s=30.0)  # same track (global id) left again
+    svc, ctx = ReidService(ReidServiceSettings(instance="t")), FakeContext()
+    older = _handoff("exit", 1, who=1, at_s=0.0)
+    newer = _handoff("exit", 1, who=1, at_s=30.0)  # same track (global id) left again
     await _handle(svc, ctx, store, older, newer, older)
     keys = (LineKey("west", "edge", "m"),)
-    candidates = await store.candidates(keys, _person(1), (T0 + dt.timedelta(seconds=31)).timestamp())
+    candidates = await store.candidates(keys, person(1), (T0 + dt.timedelta(seconds=31)).timestamp())
     assert [c.exit_id for c in candidates] == [newer.message_id]
 
 
 async def test_an_entry_delivered_again_gets_the_same_identity(store: GalleryStore) -> None:
-    svc, ctx = ReidService(ReidServiceSettings(instance="t")), _Ctx()
-    entry = _handoff("entry", 7, person=1, at_s=5.0)
-    await _handle(svc, ctx, store, _handoff("exit", 1, person=1, at_s=0.0), entry, entry)
+    svc, ctx = ReidService(ReidServiceSettings(instance="t")), FakeContext()
+    entry = _handoff("entry", 7, who=1, at_s=5.0)
+    await _handle(svc, ctx, store, _handoff("exit", 1, who=1, at_s=0.0), entry, entry)
     first, again = ctx.bus.identities
     assert again == first  # same message id: a consumer can drop the copy
     assert (first.global_id, first.matched) == ("west-1-1", True)

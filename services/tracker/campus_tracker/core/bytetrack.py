@@ -200,8 +200,10 @@ class ByteTracker:
         track_rows: npt.NDArray[np.intp],
         det_rows: npt.NDArray[np.intp],
         det_emb: FloatArray,
+        blend: bool = True,
     ) -> FloatArray:
-        """Blend the cosine distance into the motion cost (BoT-SORT-style gating), then apply the veto.
+        """Blend the cosine distance into the motion cost (BoT-SORT-style gating; with ``blend``), then
+        apply the veto.
 
         Where both have an embedding, the distance is below ``appearance_thresh`` and the motion cost below
         ``proximity_thresh``, the cost becomes ``min(cost, (1 - w) cost + w d)`` with ``d`` the cosine
@@ -211,7 +213,7 @@ class ByteTracker:
         cfg = self.config
         emb_cost, both = self._embedding_distance(track_rows, det_rows, det_emb)
         out = cost
-        if cfg.appearance_weight > 0.0:
+        if blend and cfg.appearance_weight > 0.0:
             usable = both & (emb_cost <= cfg.appearance_thresh) & (cost <= cfg.proximity_thresh)
             blended = (1.0 - cfg.appearance_weight) * cost + cfg.appearance_weight * emb_cost
             out = np.where(usable, np.minimum(blended, cost), cost)
@@ -294,7 +296,7 @@ class ByteTracker:
             if rem.size:
                 cost2 = 1.0 - iou_all[rem][:, lo_idx]
                 if veto:
-                    cost2 = self._appearance_cost(cost2, rem, lo_idx, emb)  # type: ignore[arg-type]
+                    cost2 = self._appearance_cost(cost2, rem, lo_idx, emb, blend=False)  # type: ignore[arg-type]
                 a2 = assign(cost2, cfg.low_match_thresh)
                 matched_det[rem[a2.rows]] = lo_idx[a2.cols]
 
@@ -304,7 +306,7 @@ class ByteTracker:
             iou3 = iou_all[tentative][:, left_hi]
             cost3 = 1.0 - (iou3 * scores_a[left_hi] if fuse else iou3)
             if veto:
-                cost3 = self._appearance_cost(cost3, tentative, left_hi, emb)  # type: ignore[arg-type]
+                cost3 = self._appearance_cost(cost3, tentative, left_hi, emb, blend=False)  # type: ignore[arg-type]
             a3 = assign(cost3, cfg.unconfirmed_match_thresh)
             if a3.rows.size:
                 took = left_hi[a3.cols]

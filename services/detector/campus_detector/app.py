@@ -28,7 +28,13 @@ from campus_shared.config import PERSON_CLASS, CameraConfig
 from campus_shared.errors import CampusError, ConfigError
 from campus_shared.live_config import ConfigFollower, subscribe_config
 from campus_shared.runtime import RateMeter, ServiceContext, StatusFields, next_or_stop, utc_now
-from campus_shared.schemas.v1 import CommandMessage, Detection, DetectionsMessage, SnapshotMessage
+from campus_shared.schemas.v1 import (
+    CommandMessage,
+    Detection,
+    DetectionsMessage,
+    SnapshotMessage,
+    new_message_id,
+)
 
 from campus_detector.adapters.detector import Detector
 from campus_detector.adapters.embedder import Embedder
@@ -91,6 +97,8 @@ class FrameResult:
     #: Detection row -> unit-length appearance embedding (D,), for the rows the budget chose.
     embeddings: dict[int, npt.NDArray[np.float32]] = dataclasses.field(default_factory=dict)
     embed_ms: float = 0.0
+    #: The run of the source this frame came from (``frame_index`` counts from 0 within it).
+    run_id: str | None = None
 
 
 class DetectionWorker:
@@ -109,6 +117,9 @@ class DetectionWorker:
         self.fps = 0.0
         self._latest: tuple[npt.NDArray[np.uint8], Detections] | None = None
         self.frames_done = 0
+        #: A new id each time the source is opened: its frames are numbered from 0 again, and the tracker
+        #: starts a new frame order for the new run instead of taking its frames for stale ones.
+        self.run_id = ""
 
     def model_path(self, config: CameraConfig) -> Path:
         return self.settings.models_dir / config.detector.model
@@ -187,8 +198,9 @@ class DetectionWorker:
                 resize_wh=self.settings.resize_wh,
             )
             self.fps = source.fps
+            self.run_id = new_message_id()[:16]
             motion = CameraMotionEstimator()
-            log.info("reading %s at %.1f fps", spec, source.fps)
+            log.info("reading %s at %.1f fps (run %s)", spec, source.fps, self.run_id)
             reopen = False
             try:
                 for frame in source:
@@ -224,7 +236,15 @@ class DetectionWorker:
         h, w = frame.image.shape[:2]
         embeddings, embed_ms = self._embed(frame, dets, (w, h))
         return FrameResult(
-            frame.index, frame.captured_at, (w, h), dets, warp, inference_ms, embeddings, embed_ms
+            frame.index,
+            frame.captured_at,
+            (w, h),
+            dets,
+            warp,
+            inference_ms,
+            embeddings,
+            embed_ms,
+            self.run_id,
         )
 
     def _embed(
@@ -281,6 +301,7 @@ def detections_message(
     return DetectionsMessage(
         **envelope,
         frame_index=result.frame_index,
+        run_id=result.run_id,
         frame_size_px=result.frame_size_px,
         detections=dets,
         embedding_model=embedder[0] if emb and embedder else None,

@@ -2,14 +2,18 @@
 
 Subscribes per camera to ``detections`` (QoS 0, bounded drop-oldest queue) and to the retained ``config``
 (applied live: only newer revisions, the last good one kept when a new one is invalid). Publishes
-``tracks`` per frame (QoS 0) and ``events`` (QoS 1).
+``tracks`` per frame (QoS 0) and ``events`` (QoS 1). A restarted detector (a new ``run_id``) is logged once
+and counted (``<camera>.detector_restarts``); its frames are tracked from the first. Every
+``summary_s`` it logs one line per camera: frames, rate, tracks, events and skipped frames since the last.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 from campus_shared.config import CameraConfig
@@ -44,6 +48,38 @@ class _Camera:
     meter: RateMeter = field(default_factory=RateMeter)
     latency_ms: float = 0.0
     refused_frames: int = 0
+    #: Events published, by type (for the periodic summary).
+    events: Counter[str] = field(default_factory=Counter)
+    handoffs: int = 0
+    tracks_now: int = 0
+    #: The totals at the last summary line: (frames, stale, refused, restarts, handoffs, events).
+    summarised: tuple[int, int, int, int, int, Counter[str]] = (0, 0, 0, 0, 0, Counter())
+
+
+def summary_line(cam_id: str, cam: _Camera, period_s: float) -> str:
+    """One camera's activity since the last summary (and remember the totals for the next one)."""
+    trk = cam.tracker
+    frames0, stale0, refused0, restarts0, handoffs0, events0 = cam.summarised
+    frames = trk.frames - frames0
+    events = cam.events - events0
+    text = (
+        f"{cam_id}: {frames} frames in {period_s:.0f} s ({frames / period_s:.1f} fps), "
+        f"{cam.tracks_now} tracks now, {events['track_started']} started, "
+        f"{events['line_crossed']} line crossings, {events['zone_entered']} zone entries, "
+        f"{cam.handoffs - handoffs0} handoffs; skipped {trk.stale_frames - stale0} stale and "
+        f"{cam.refused_frames - refused0} refused frames; "
+        f"{trk.detector_restarts - restarts0} detector restarts; "
+        f"config revision {trk.config.revision}"
+    )
+    cam.summarised = (
+        trk.frames,
+        trk.stale_frames,
+        cam.refused_frames,
+        trk.detector_restarts,
+        cam.handoffs,
+        Counter(cam.events),
+    )
+    return text
 
 
 class TrackerService:
@@ -65,6 +101,7 @@ class TrackerService:
             stats[f"{cam_id}.latency_ms"] = round(cam.latency_ms, 2)
             stats[f"{cam_id}.frames"] = float(cam.tracker.frames)
             stats[f"{cam_id}.stale_frames"] = float(cam.tracker.stale_frames)
+            stats[f"{cam_id}.detector_restarts"] = float(cam.tracker.detector_restarts)
             stats[f"{cam_id}.refused_frames"] = float(cam.refused_frames)
             stats[f"{cam_id}.identities_applied"] = float(cam.tracker.identities_applied)
         if self._cams:
@@ -92,6 +129,18 @@ class TrackerService:
                 tg.create_task(self._follow_config(ctx, cam_id))
                 tg.create_task(self._follow_identity(ctx, cam_id))
                 tg.create_task(self._track(ctx, cam_id))
+            if self.settings.summary_s > 0:
+                tg.create_task(self._summaries(ctx, self.settings.summary_s))
+
+    async def _summaries(self, ctx: ServiceContext, period_s: float) -> None:
+        """One INFO line per camera every ``period_s`` (what a person watching the log wants to know)."""
+        while not ctx.stopping.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(ctx.stopping.wait(), timeout=period_s)
+            if ctx.stopping.is_set():
+                return
+            for cam_id, cam in self._cams.items():
+                log.info("%s", summary_line(cam_id, cam, period_s))
 
     async def _follow_config(self, ctx: ServiceContext, cam_id: str) -> None:
         cam = self._cams[cam_id]
@@ -111,7 +160,7 @@ class TrackerService:
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
             msg = delivery.message
             if cam.tracker.apply_identity(msg):
-                log.info(
+                log.debug(
                     "%s: track %d is now %s (from %s)",
                     cam_id,
                     msg.track_id,
@@ -143,6 +192,20 @@ class TrackerService:
                 continue
             if step is None:
                 continue
+            if step.new_run is not None:
+                log.warning(
+                    "%s: the detector restarted (run %s after run %s, which ended at frame %s): frames are "
+                    "tracked from frame %d of the new run on; the scene clock goes on at %.1f s",
+                    cam_id,
+                    delivery.message.run_id,
+                    step.new_run.previous_run,
+                    step.new_run.previous_frame_index,
+                    step.frame_index,
+                    step.new_run.t_s,
+                )
+            cam.tracks_now = len(step.tracks)
+            cam.events.update(e.type for e in step.events)
+            cam.handoffs += len(step.handoffs)
             cam.meter.tick(time.monotonic())
             cam.latency_ms = (utc_now() - delivery.message.captured_at).total_seconds() * 1000.0
             try:
@@ -155,7 +218,7 @@ class TrackerService:
                     await ctx.bus.publish(occupancy_topic, step.occupancy)
                 for handoff in step.handoffs:
                     await ctx.bus.publish(handoffs_topic, handoff)
-                    log.info(
+                    log.debug(
                         "%s: %s handoff of track %d on %s",
                         cam_id,
                         handoff.kind,

@@ -23,6 +23,9 @@ class TrackerServiceSettings(ServiceSettings):
     config_dir: Path | None = Field(
         None, description="folder of <camera>.json CameraConfig files used until the config service sends one"
     )
+    summary_s: float = Field(
+        60.0, ge=0.0, description="log a one-line summary per camera this often, seconds (0: never)"
+    )
 
     @field_validator("cameras", mode="before")
     @classmethod

@@ -73,6 +73,12 @@ class DetectionsMessage(Envelope):
 
     schema_name: Literal["campus.detections"] = "campus.detections"
     frame_index: Count
+    run_id: str | None = Field(
+        None,
+        max_length=64,
+        description="the detector run this frame belongs to: frame_index counts from 0 within a run, and a "
+        "restarted detector (or a reopened source) starts a new run with a new id",
+    )
     frame_size_px: tuple[Annotated[int, Field(gt=0)], Annotated[int, Field(gt=0)]]
     detections: tuple[Detection, ...] = Field((), max_length=MAX_OBJECTS_PER_FRAME)
     embedding_model: str | None = None

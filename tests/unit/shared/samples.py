@@ -34,6 +34,7 @@ def sample_messages() -> list[Envelope]:
         DetectionsMessage(
             **ENV,
             frame_index=7,
+            run_id="3f2a9c0d1e7b4a56",
             frame_size_px=(768, 576),
             detections=(Detection(box_xyxy_norm=(0.1, 0.2, 0.3, 0.4), score=0.9, class_id=0),),
             warp_prev_to_curr_px=((1.0, 0.0, 2.0), (0.0, 1.0, -1.0)),

@@ -11,6 +11,7 @@ by the one re-identification assigns.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 from dataclasses import dataclass, field
 
@@ -32,6 +33,7 @@ from campus_shared.schemas.v1 import (
 from campus_tracker.core.appearance import AppearanceBank, AppearanceConfig
 from campus_tracker.core.bytetrack import ByteTracker
 from campus_tracker.core.config import TrackerConfig
+from campus_tracker.core.frame_clock import FrameClock, FrameTime
 from campus_tracker.core.handoff import GlobalIds, HandoffCrossing, HandoffPlanner, HandoffRequest
 from campus_tracker.core.ids import IdAllocator
 from campus_tracker.core.scene.bridge import scene_tracks
@@ -61,6 +63,8 @@ class CameraStep:
     occupancy: OccupancyMessage | None = None
     #: Exit / entry handoffs due this frame (for the reid service).
     handoffs: tuple[HandoffMessage, ...] = ()
+    #: Set on the first frame of a new detector run (a restarted detector): where the clock put it.
+    new_run: FrameTime | None = None
 
 
 def _to_pixels(boxes_norm: npt.NDArray[np.float64], size_px: tuple[int, int]) -> npt.NDArray[np.float64]:
@@ -82,7 +86,8 @@ def position_along(point: tuple[float, float], start: tuple[float, float], end: 
 
 
 class CameraTracker:
-    """Tracks of one camera; ``process`` one ``DetectionsMessage`` at a time, in frame order.
+    """Tracks of one camera; ``process`` one ``DetectionsMessage`` at a time, in frame order within each
+    detector run (``core.frame_clock``: a restarted detector's frames are tracked from its first one).
 
     Args:
         camera_id: the camera.
@@ -102,11 +107,10 @@ class CameraTracker:
         self._build_trackers()
         self._build_handoffs()
         self.frames = 0
-        self.stale_frames = 0
+        self._clock = FrameClock()
         self.identities_applied = 0
         self.identities_unknown = 0
         self.embeddings_invalid = 0
-        self._last_frame_index: int | None = None
         self._class_of: dict[int, int] = {}
         self._alive: set[int] = set()
         self._embedding_model: tuple[str, int] | None = None
@@ -133,6 +137,17 @@ class CameraTracker:
             self._scene = None
         if reid_changed:
             self._build_handoffs()
+
+    @property
+    def stale_frames(self) -> int:
+        """Frames skipped: not newer than one already processed in their detector run, or of a run already
+        replaced by a newer one."""
+        return self._clock.stale_frames
+
+    @property
+    def detector_restarts(self) -> int:
+        """New detector runs after the first (each restarts the frame order; see ``core.frame_clock``)."""
+        return self._clock.restarts
 
     def _set_frame_rate(self, fps: float | None) -> None:
         if fps is not None and abs(fps - self.frame_rate_hz) > 1e-6:
@@ -197,11 +212,13 @@ class CameraTracker:
         return out
 
     def process(self, msg: DetectionsMessage) -> CameraStep | None:
-        """Advance the camera by one frame; None for a frame older than one already processed."""
-        if self._last_frame_index is not None and msg.frame_index <= self._last_frame_index:
-            self.stale_frames += 1
+        """Advance the camera by one frame; None for a frame older than one already processed in its
+        detector run (``msg.run_id``). A new run starts a new frame order; the scene clock goes on."""
+        at = self._clock.advance(
+            msg.frame_index, msg.run_id, msg.captured_at, msg.source_fps or self.frame_rate_hz
+        )
+        if at is None:
             return None
-        self._last_frame_index = msg.frame_index
         self._set_frame_rate(msg.source_fps)
         self.frames += 1
         size = msg.frame_size_px
@@ -225,7 +242,7 @@ class CameraTracker:
         objects = self._objects.update(boxes_px[is_object], scores[is_object], warp=warp)
         object_classes = classes[is_object]
         # Scene time runs on frames, so dwell times, speeds and travel times are right at any playback speed.
-        t_s = msg.frame_index / self.frame_rate_hz
+        t_s = at.t_s
         if person_emb is not None:
             has = (
                 np.linalg.norm(person_emb[people.det_indices], axis=1) > 0
@@ -251,7 +268,10 @@ class CameraTracker:
                 for tid in step.started_ids
             )
         ended = people.ended_ids + objects.ended_ids
-        scene = self._scene_for(size).step(msg.frame_index, t_s, scene_in, ended)
+        scene = self._scene_for(size).step(at.frame, t_s, scene_in, ended)
+        scene_events = scene.events
+        if at.frame != msg.frame_index:  # after a detector restart: the wire carries the detector's numbers
+            scene_events = tuple(dataclasses.replace(ev, frame_index=msg.frame_index) for ev in scene.events)
         gids = self.global_ids
         tracks = tuple(
             tracked_object(
@@ -263,7 +283,7 @@ class CameraTracker:
             for ts, b, sc in zip(scene.tracks, boxes_norm.tolist(), scores_all.tolist(), strict=True)
         )
         person_gids = {t.track_id: gids.of(t.track_id) for t in scene_in if t.class_id == PERSON_CLASS}
-        events.extend(event_message(ev, self._envelope(msg.captured_at), person_gids) for ev in scene.events)
+        events.extend(event_message(ev, self._envelope(msg.captured_at), person_gids) for ev in scene_events)
 
         foot = {
             int(t): ((b[0] + b[2]) / 2, b[3])
@@ -297,7 +317,16 @@ class CameraTracker:
         self._appearance.drop(list(ended))
         gids.drop(ended)
         self._alive.difference_update(ended)
-        return CameraStep(msg.frame_index, msg.captured_at, size, tracks, tuple(events), occupancy, handoffs)
+        return CameraStep(
+            msg.frame_index,
+            msg.captured_at,
+            size,
+            tracks,
+            tuple(events),
+            occupancy,
+            handoffs,
+            at if at.new_run else None,
+        )
 
     def _handoff_message(self, req: HandoffRequest, captured_at: dt.datetime, now_s: float) -> HandoffMessage:
         model, dim = self._embedding_model or (self.config.detector.embedding_model, req.embeddings.shape[1])

@@ -4,7 +4,7 @@ Subscribes to ``reid/handoffs`` (QoS 1; through ``$share/<group>/`` when ``share
 instances split the work) and to every camera's retained ``config`` (plain subscription: brokers do not
 deliver retained messages to shared subscriptions), whose ``reid`` section sets the rule for entries of
 that camera. For an exit it stores the gallery (TTL = the exit's retention). For an entry it matches,
-claims the winner atomically in Redis, logs the decision with its scores, records the outcome (so a
+claims the winner atomically in Redis, logs the decision with its scores (DEBUG), records the outcome (so a
 redelivered entry gets the same answer) and publishes ``identity`` to the entering camera. An entry that
 matches nothing keeps its own global id (``matched=False``). Stateless apart from Redis.
 
@@ -180,7 +180,7 @@ class ReidService:
             key, gallery = exit_from_message(msg)
             await store_exit(store, key, gallery)
             self.stats.exits += 1
-            log.info("exit %s: %s left %s/%s", msg.message_id, msg.global_id, msg.camera_id, msg.line)
+            log.debug("exit %s: %s left %s/%s", msg.message_id, msg.global_id, msg.camera_id, msg.line)
             return
         entry = entry_from_message(msg)
         self.stats.entries += 1
@@ -227,7 +227,7 @@ def _log_decision(msg: HandoffMessage, decision: MatchDecision) -> None:
         f"{c.global_id}:{c.score:.3f}({c.status})" for c in decision.candidates[:LOG_TOP_CANDIDATES]
     )
     lead = "-" if decision.lead is None else f"{decision.lead:.3f}"
-    log.info(
+    log.debug(
         "entry %s of %s/%s track %d: %s, lead %s, candidates [%s]",
         msg.message_id,
         msg.camera_id,

@@ -80,6 +80,20 @@ def read_seqinfo(path: Path) -> SeqInfo:
         raise MotFileError(f"{path}: not a readable seqinfo.ini ({exc})") from exc
 
 
+def read_frame_rate(path: Path) -> float:
+    """Only ``frameRate`` of a ``seqinfo.ini`` (what a plain video's pipeline run needs from it)."""
+    parser = configparser.ConfigParser()
+    try:
+        with path.open(encoding="utf-8") as f:
+            parser.read_file(f)
+        rate = float(parser["Sequence"]["frameRate"])
+    except (OSError, KeyError, ValueError, configparser.Error) as exc:
+        raise MotFileError(f"{path}: no readable frameRate in a [Sequence] section ({exc})") from exc
+    if rate <= 0:
+        raise MotFileError(f"{path}: frameRate must be > 0, got {rate}")
+    return rate
+
+
 def _parse_table(path: Path, min_columns: int) -> FloatArray:
     """A comma-separated numeric table -> (R, C) float64 (C = columns of the first row)."""
     try:

@@ -1,11 +1,16 @@
 """Detector + tracker in one process, offline: a video (or ``img1/`` folder) -> MOTChallenge tracks.
 
-    python -m campus_tools.pipeline --source vtest.avi --seqinfo seqinfo.ini --out OUT.txt
-        [--resize WxH] [--max-frames N] [--model M] [--input-size HxW] [--conf C] [--threads T]
+    python -m campus_tools.pipeline --source clip.mp4 --out OUT.txt
+        [--fps F] [--seqinfo seqinfo.ini] [--resize WxH] [--max-frames N] [--model M] [--input-size HxW]
+        [--conf C] [--threads T]
 
-It runs the same classes as the services: ``campus_detector``'s frame source (a reader thread, so decoding
-overlaps inference; a file never drops a frame), ``Detector`` and ``campus_tracker.core.ByteTracker``.
-The tracker's frame rate comes from ``seqinfo.ini`` (PETS09 is 7 fps although the video header says 10).
+It runs the services' ``Detector`` and ``campus_tracker.core.ByteTracker``. A video is read by
+``campus_tools.video.TolerantVideoSource`` (a reader thread, so decoding overlaps inference; a frame that
+fails to decode is skipped and counted, and the run fails with exit 1 when fewer than half decode); an
+``img1/`` folder by ``campus_detector``'s ``ImageFolderSource``. The tracker's frame rate: ``--fps``, else
+``frameRate`` of ``--seqinfo`` (the only field used; a warning when it disagrees with the container: PETS09
+is 7 fps although the video header says 10), else the video container's. Exit codes: 0 done, 1 a runtime
+failure, 2 a usage error (``campus_tools.cli``).
 With ``--resize`` each frame is scaled (in the reader thread, as the seed did) before detection; the boxes
 written are still in the original frame's pixels. Prints frames, wall time, FPS, the steady per-frame
 time and the peak RSS; ``--measure-floor N`` also times N bare ``session.run`` calls at the same input.
@@ -23,10 +28,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 from campus_detector.adapters.detector import Detector
-from campus_detector.adapters.sources import ImageFolderSource, VideoFileSource
+from campus_detector.adapters.sources import ImageFolderSource
 from campus_detector.core.config import DetectorConfig, model_kind_for
 from campus_detector.core.errors import DetectorError
 from campus_detector.core.filters import PERSON_CLASS_ID
@@ -35,10 +41,12 @@ from campus_detector.core.warp import CameraMotionEstimator
 from campus_tracker.core import ByteTracker, IdAllocator, TrackerConfig, TrackerStep
 from campus_tracker.core.errors import TrackerError
 
+from campus_tools.cli import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, UsageError, add_version, progress_bar
 from campus_tools.detect import parse_hw, parse_wh, resolve_model
-from campus_tools.motio import read_seqinfo, write_results
+from campus_tools.motio import read_frame_rate, write_results
 from campus_tools.offline import load_config
 from campus_tools.scene_args import add_scene_args
+from campus_tools.video import TolerantVideoSource, VideoError, decoded_fraction, probe_video
 
 #: Default model input (height, width): PETS09's native 576x768, so the frame is not resampled.
 PIPELINE_INPUT_HW: tuple[int, int] = (576, 768)
@@ -78,12 +86,47 @@ PIPELINE_TRACKER_OVERRIDES: dict[str, float | bool | str] = {
 }
 #: Frames left out of the steady per-frame time (session warm-up, first allocations).
 WARMUP_FRAMES = 10
-#: Progress is printed every this many frames.
-PROGRESS_EVERY_FRAMES = 200
+#: A run fails (exit 1) when fewer than this share of the source's frames decode.
+MIN_DECODED_FRACTION = 0.5
+#: A seqinfo frame rate this far (relative) from the container's is warned about.
+FPS_DISAGREEMENT = 0.01
 
 
 class PipelineError(TrackerError):
     """The pipeline cannot run (a bad source, model or setting); the message says which."""
+
+
+@dataclass(frozen=True, slots=True)
+class FrameRate:
+    """The tracker's frame rate and where it came from (``--fps``, ``seqinfo`` or ``container``)."""
+
+    fps: float
+    origin: str
+    warning: str | None = None
+
+
+def choose_frame_rate(
+    override: float | None, seqinfo_fps: float | None, container_fps: float | None, seqinfo: Path | None
+) -> FrameRate:
+    """``--fps`` wins, then seqinfo's ``frameRate``, then the container's; ``UsageError`` when none says.
+
+    A seqinfo rate that disagrees with the container is used (the container is sometimes wrong: PETS09's
+    header says 10 fps for a 7 fps clip), with a warning."""
+    if override is not None:
+        if override <= 0:
+            raise UsageError(f"--fps must be > 0, got {override}")
+        return FrameRate(override, "--fps")
+    if seqinfo_fps is not None:
+        warning = None
+        if container_fps and abs(seqinfo_fps - container_fps) > FPS_DISAGREEMENT * container_fps:
+            warning = (
+                f"{seqinfo}: frameRate {seqinfo_fps:g} disagrees with the video's {container_fps:g} fps; "
+                f"using {seqinfo_fps:g} (pass --fps to choose)"
+            )
+        return FrameRate(seqinfo_fps, "seqinfo", warning)
+    if container_fps:
+        return FrameRate(container_fps, "container")
+    raise UsageError("the source does not say its frame rate: pass --fps (or --seqinfo with frameRate)")
 
 
 def pipeline_tracker_config() -> TrackerConfig:
@@ -97,7 +140,8 @@ class PipelineSettings:
 
     Attributes:
         source: video file or MOT ``img1/`` folder.
-        seqinfo: the sequence's ``seqinfo.ini`` (frame rate for the tracker; fps for an image folder).
+        seqinfo: a ``seqinfo.ini`` whose ``frameRate`` overrides the video's (needed for an image folder
+            unless ``fps`` is given); None: the video container's rate.
         out: MOTChallenge result file to write.
         model_path: detector model file.
         input_hw: model input height and width.
@@ -109,10 +153,11 @@ class PipelineSettings:
         max_frames: stop after this many frames (``None``: the whole source).
         tracker: tracker settings.
         warp: estimate camera motion and give it to the tracker (off: PETS09's camera is fixed).
+        fps: the tracker's frame rate, over seqinfo and container (``--fps``).
     """
 
     source: Path
-    seqinfo: Path
+    seqinfo: Path | None
     out: Path
     model_path: Path
     input_hw: tuple[int, int] = PIPELINE_INPUT_HW
@@ -124,6 +169,7 @@ class PipelineSettings:
     max_frames: int | None = None
     tracker: TrackerConfig = dataclasses.field(default_factory=pipeline_tracker_config)
     warp: bool = False
+    fps: float | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -140,6 +186,8 @@ class PipelineResult:
         run_s: ``(frames,)`` seconds of each frame's ``session.run`` inside the loop (same load as the
             frame it belongs to; the per-frame overhead is ``steady_frame_ms - steady_run_ms``).
         peak_rss_mb: the process's peak resident set size in MiB.
+        decode_failed: frames of the source that failed to decode (skipped), or were never reached.
+        frame_rate: the tracker's frame rate and where it came from.
     """
 
     frames: int
@@ -149,6 +197,8 @@ class PipelineResult:
     frame_intervals_s: npt.NDArray[np.float64]
     run_s: npt.NDArray[np.float64]
     peak_rss_mb: float
+    decode_failed: int = 0
+    frame_rate: FrameRate | None = None
 
     @property
     def fps(self) -> float:
@@ -209,30 +259,65 @@ def warp_to_original(
     return np.asarray((scale @ full @ unscale)[:2], dtype=np.float64)
 
 
+@dataclass(frozen=True, slots=True)
+class SourcePlan:
+    """What a run will read: the tracker's frame rate, the frames' size (pixels, as stored) and count."""
+
+    frame_rate: FrameRate
+    size_wh: tuple[int, int]
+    frame_count: int
+
+
+def plan_source(settings: PipelineSettings) -> SourcePlan:
+    """Probe the source (``UsageError``: a missing file or no frame rate; ``VideoError``: unreadable)."""
+    seqinfo_fps = None
+    if settings.seqinfo is not None:
+        try:
+            seqinfo_fps = read_frame_rate(settings.seqinfo)
+        except TrackerError as exc:
+            raise UsageError(str(exc)) from exc
+    if settings.source.is_dir():
+        try:
+            folder = ImageFolderSource(settings.source)
+        except DetectorError as exc:
+            raise UsageError(str(exc)) from exc
+        first = cv2.imread(str(folder.files[0]), cv2.IMREAD_COLOR)
+        if first is None:
+            raise VideoError(f"cannot decode image {folder.files[0]}")
+        rate = choose_frame_rate(settings.fps, seqinfo_fps, None, settings.seqinfo)
+        return SourcePlan(rate, (int(first.shape[1]), int(first.shape[0])), folder.frame_count)
+    info = probe_video(settings.source)
+    rate = choose_frame_rate(settings.fps, seqinfo_fps, info.fps or None, settings.seqinfo)
+    return SourcePlan(rate, info.size_wh, info.frame_count)
+
+
 def run_pipeline(
     settings: PipelineSettings,
     detector: Detector | None = None,
-    progress: Callable[[str], None] | None = None,
+    show_progress: bool = False,
     on_step: Callable[[int, TrackerStep, npt.NDArray[np.int64]], object] | None = None,
+    plan: SourcePlan | None = None,
 ) -> PipelineResult:
     """Detect and track every frame of the source, write the MOTChallenge results.
 
     ``on_step(frame_1based, step, class_ids)`` sees every frame's tracker step and the class of each
-    detection row given to the tracker (the scene recorder of ``--scene``)."""
-    try:
-        info = read_seqinfo(settings.seqinfo)
-    except TrackerError as exc:
-        raise PipelineError(str(exc)) from exc
+    detection row given to the tracker (the scene recorder of ``--scene``). ``show_progress``: a progress
+    bar on stderr. Raises ``UsageError`` (bad arguments), ``VideoError`` (an unreadable source, or fewer
+    than ``MIN_DECODED_FRACTION`` of its frames decoded: nothing is written then) or ``PipelineError``."""
+    plan = plan or plan_source(settings)
+    fps = plan.frame_rate.fps
     try:
         det = detector or make_detector(settings)
-        source: VideoFileSource | ImageFolderSource
+        source: TolerantVideoSource | ImageFolderSource
         if settings.source.is_dir():
-            source = ImageFolderSource(settings.source, fps=info.frame_rate_hz, resize_wh=settings.resize_wh)
+            source = ImageFolderSource(settings.source, fps=fps, resize_wh=settings.resize_wh)
         else:
-            source = VideoFileSource(settings.source, fps=info.frame_rate_hz, resize_wh=settings.resize_wh)
+            source = TolerantVideoSource(
+                settings.source, fps, resize_wh=settings.resize_wh, frame_count=plan.frame_count
+            )
     except DetectorError as exc:
         raise PipelineError(str(exc)) from exc
-    tracker = ByteTracker(settings.tracker, info.frame_rate_hz, ids=IdAllocator())
+    tracker = ByteTracker(settings.tracker, fps, ids=IdAllocator())
     motion = CameraMotionEstimator() if settings.warp else None
     limit = settings.max_frames
     out_frames: list[npt.NDArray[np.int64]] = []
@@ -242,9 +327,12 @@ def run_pipeline(
     intervals: list[float] = []
     run_times: list[float] = []
     count = 0
+    total = plan.frame_count or None
+    if total is not None and limit is not None:
+        total = min(total, limit)
     start = last = time.perf_counter()
     try:
-        with source:
+        with source, progress_bar(settings.source.name, total, enabled=show_progress) as advance:
             for frame in source:
                 image = frame.image
                 ih, iw = image.shape[0], image.shape[1]
@@ -272,12 +360,20 @@ def run_pipeline(
                 now = time.perf_counter()
                 intervals.append(now - last)
                 last = now
-                if progress is not None and count % PROGRESS_EVERY_FRAMES == 0:
-                    progress(f"  {count} frames, {count / (now - start):.1f} FPS")
+                advance(1)
                 if limit is not None and count >= limit:
                     break
     except DetectorError as exc:
         raise PipelineError(str(exc)) from exc
+    failed = 0
+    if isinstance(source, TolerantVideoSource):
+        expected = plan.frame_count if limit is None else min(plan.frame_count, limit)
+        failed = source.failed if limit is not None else max(source.failed, expected - count)
+        if decoded_fraction(count, failed, expected) < MIN_DECODED_FRACTION:
+            raise VideoError(
+                f"{settings.source}: only {count} of {max(expected, count + failed)} frames decoded "
+                f"({failed} failed); the file is damaged"
+            )
     wall = last - start
     n_rows, n_ids = _write_rows(settings.out, out_frames, out_ids, out_boxes, out_scores)
     return PipelineResult(
@@ -288,6 +384,8 @@ def run_pipeline(
         np.asarray(intervals, dtype=np.float64),
         np.asarray(run_times, dtype=np.float64),
         peak_rss_mb(),
+        failed,
+        plan.frame_rate,
     )
 
 
@@ -328,10 +426,23 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m campus_tools.pipeline",
         description="Detector + tracker in one process on a video file or img1/ folder; writes MOTChallenge "
         "results (frame,id,x,y,w,h,score,-1,-1,-1) in the original frame's pixels and prints frames, wall "
-        "time, FPS, the steady per-frame time and the peak RSS.",
+        "time, FPS, the steady per-frame time and the peak RSS. Frames that fail to decode are skipped and "
+        "counted. Exit codes: 0 done, 1 runtime failure (e.g. fewer than half the frames decode), 2 usage.",
     )
+    add_version(p)
     p.add_argument("--source", required=True, type=Path, help="video file, or a MOT img1/ folder")
-    p.add_argument("--seqinfo", required=True, type=Path, help="seqinfo.ini: the tracker uses its frameRate")
+    p.add_argument(
+        "--fps",
+        type=float,
+        default=None,
+        help="the tracker's frame rate (default: seqinfo, else the video's)",
+    )
+    p.add_argument(
+        "--seqinfo",
+        type=Path,
+        default=None,
+        help="optional seqinfo.ini: only its frameRate is used (a warning if it disagrees with the video)",
+    )
     p.add_argument("--out", required=True, type=Path, help="result file to write (overwritten)")
     p.add_argument("--resize", type=parse_wh, default=None, help="scale frames to WxH before detection")
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
@@ -370,7 +481,7 @@ def _parser() -> argparse.ArgumentParser:
         help="after the run, time N bare session.run calls at the same input and print the ratio",
     )
     add_scene_args(p)
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line instead")
     return p
 
@@ -390,7 +501,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         tracker_cfg = tracker_config_with(args.tracker_config)
     except PipelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     settings = PipelineSettings(
         source=args.source,
         seqinfo=args.seqinfo,
@@ -404,31 +515,46 @@ def main(argv: Sequence[str] | None = None) -> int:
         max_frames=args.max_frames,
         tracker=tracker_cfg,
         warp=args.warp,
+        fps=args.fps,
     )
-
-    def progress(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
-
+    try:
+        plan = plan_source(settings)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except VideoError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
+    if plan.frame_rate.warning is not None:
+        print(f"warning: {plan.frame_rate.warning}", file=sys.stderr, flush=True)
     try:
         scene = None
         if args.scene is not None or args.events_out is not None or args.map_out is not None:
             from campus_tools.scene import open_scene_recorder
 
-            info = read_seqinfo(settings.seqinfo)
-            scene = open_scene_recorder(args, (info.im_width, info.im_height), info.frame_rate_hz)
+            scene = open_scene_recorder(args, plan.size_wh, plan.frame_rate.fps)
         detector = make_detector(settings)
         result = run_pipeline(
             settings,
             detector,
-            None if args.quiet else progress,
+            not args.quiet,
             None if scene is None else scene.feed_tracker_step,
+            plan,
         )
         if scene is not None:
             print(f"scene: {scene.close()}", file=sys.stderr, flush=True)
         floor_ms = measure_session_floor(detector, args.measure_floor) if args.measure_floor > 0 else None
-    except (DetectorError, TrackerError) as exc:
+    except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    except (DetectorError, TrackerError, VideoError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
+    if result.decode_failed:
+        print(
+            f"warning: {result.decode_failed} frames of {settings.source} failed to decode and were skipped",
+            file=sys.stderr,
+        )
     if args.json:
         summary = {
             "frames": result.frames,
@@ -440,9 +566,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             "rows": result.rows,
             "track_ids": result.track_ids,
             "peak_rss_mb": round(result.peak_rss_mb, 1),
+            "decode_failed": result.decode_failed,
+            "frame_rate_hz": plan.frame_rate.fps,
+            "frame_rate_from": plan.frame_rate.origin,
         }
         print(json.dumps(summary))
-        return 0
+        return EXIT_OK
     print(
         f"frames {result.frames}, wall {result.wall_s:.2f} s, {result.fps:.1f} FPS, "
         f"steady {result.steady_frame_ms:.2f} ms/frame (in-loop session.run {result.steady_run_ms:.2f} ms), "
@@ -454,7 +583,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"session.run floor {floor_ms:.2f} ms (median of {args.measure_floor}); "
             f"steady/floor {result.steady_frame_ms / floor_ms:.2f}"
         )
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

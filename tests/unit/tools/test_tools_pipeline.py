@@ -3,14 +3,25 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 import pytest
 from campus_shared.geometry import iou_xyxy, xywh_to_xyxy
+from campus_shared.paths import default_data_dir
+from campus_tools.cli import UsageError
 from campus_tools.detect import main as offline_main
-from campus_tools.pipeline import PipelineSettings, main, run_pipeline, tracker_config_with
+from campus_tools.pipeline import (
+    FrameRate,
+    PipelineSettings,
+    choose_frame_rate,
+    main,
+    run_pipeline,
+    tracker_config_with,
+)
+from campus_tools.video import TolerantVideoSource
 
 FRAMES = 25
 
@@ -116,3 +127,109 @@ def test_warp_to_original_maps_points_consistently() -> None:
     moved_small = small[:, :2] @ p_small + small[:, 2]
     moved_orig = orig[:, :2] @ (p_small * s) + orig[:, 2]
     np.testing.assert_allclose(moved_orig, moved_small * s)
+
+
+@pytest.fixture(scope="module")
+def cam02() -> Path:
+    """A plain 60 fps mp4 with no seqinfo.ini (Pose2Sim camera 2, 100 frames)."""
+    path = default_data_dir() / "pose2sim_4cam" / "videos" / "cam02.mp4"
+    if not path.is_file():
+        pytest.fail(f"Pose2Sim clip not found: looked for {path} (run `make data`)")
+    return path
+
+
+def test_plain_video_runs_without_seqinfo(
+    tmp_path: Path, models_dir: Path, cam02: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The acceptance run: no seqinfo, the frame rate from the container, tracks on >= 80 of 100 frames."""
+    out = tmp_path / "OUT.txt"
+    code = main(
+        [
+            "--source", str(cam02), "--out", str(out), "--models-dir", str(models_dir), "--threads", "1",
+            "--json", "--quiet",
+        ]
+    )  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["frames"] == 100
+    assert summary["decode_failed"] == 0
+    assert (summary["frame_rate_hz"], summary["frame_rate_from"]) == (60.0, "container")
+    rows = np.loadtxt(out, delimiter=",", ndmin=2)
+    assert len(np.unique(rows[:, 0])) >= 80, "frames with tracks"
+
+
+def test_seqinfo_needs_only_a_frame_rate_and_warns_when_it_disagrees(
+    tmp_path: Path, models_dir: Path, cam02: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seqinfo = tmp_path / "seqinfo.ini"
+    seqinfo.write_text("[Sequence]\nframeRate=30\n", encoding="utf-8")
+    args = ["--source", str(cam02), "--out", str(tmp_path / "o.txt"), "--models-dir", str(models_dir)]
+    code = main(
+        [*args, "--seqinfo", str(seqinfo), "--max-frames", "3", "--threads", "1", "--json", "--quiet"]
+    )
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "frameRate 30 disagrees with the video's 60 fps" in captured.err
+    assert json.loads(captured.out.strip().splitlines()[-1])["frame_rate_hz"] == 30.0
+    code = main([*args, "--seqinfo", str(seqinfo), "--fps", "25", "--max-frames", "2", "--json", "--quiet"])
+    assert code == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["frame_rate_from"] == "--fps"
+
+
+def test_choose_frame_rate() -> None:
+    assert choose_frame_rate(None, None, 60.0, None) == FrameRate(60.0, "container")
+    assert choose_frame_rate(12.0, 7.0, 10.0, None).origin == "--fps"
+    seq = choose_frame_rate(None, 7.0, 10.0, Path("seqinfo.ini"))
+    assert seq.fps == 7.0
+    assert seq.warning is not None
+    assert choose_frame_rate(None, 10.0, 10.0, Path("seqinfo.ini")).warning is None
+    with pytest.raises(UsageError, match="--fps"):
+        choose_frame_rate(None, None, None, None)
+
+
+def test_truncated_video_exits_non_zero_with_a_clear_message(
+    tmp_path: Path, models_dir: Path, cam02: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = cam02.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) * 7 // 10])  # the mp4's index (moov) is at the end: lost
+    code = main(["--source", str(cut), "--out", str(tmp_path / "o.txt"), "--models-dir", str(models_dir)])
+    assert code == 1
+    assert f"error: {cut}: OpenCV cannot open this video" in capsys.readouterr().err
+    assert not (tmp_path / "o.txt").exists()
+
+
+def test_damaged_frames_are_skipped_and_counted_and_most_failing_is_an_error(
+    tmp_path: Path, models_dir: Path, cam02: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = bytearray(cam02.read_bytes())
+    noise = np.random.default_rng(1).integers(0, 256, len(data), dtype=np.uint8).tobytes()
+    bad = tmp_path / "bad.mp4"
+    a, b = len(data) * 2 // 10, len(data) * 95 // 100  # garbage over most of the frame data
+    bad.write_bytes(bytes(data[:a]) + noise[a:b] + bytes(data[b:]))
+    code = main(["--source", str(bad), "--out", str(tmp_path / "o.txt"), "--models-dir", str(models_dir)])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert re.search(r"only \d+ of 100 frames decoded \(\d+ failed\)", err), err
+    source = TolerantVideoSource(bad, 60.0, frame_count=100)
+    with source:
+        indices = [f.index for f in source]
+    assert source.failed > 50
+    assert indices[-1] == 99, "frames after the damage decode again, at their own positions"
+    assert len(indices) + source.failed == 100
+
+
+def test_version_and_usage_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], test_images_dir: Path
+) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert "CampusTrack" in capsys.readouterr().out
+    assert main(["--source", str(tmp_path / "missing.mp4"), "--out", str(tmp_path / "o.txt")]) == 2
+    assert "not found" in capsys.readouterr().err
+    folder = tmp_path / "img1"
+    folder.mkdir()
+    (folder / "000001.jpg").write_bytes((test_images_dir / "vtest_f0100.jpg").read_bytes())
+    assert main(["--source", str(folder), "--out", str(tmp_path / "o.txt")]) == 2
+    assert "pass --fps" in capsys.readouterr().err

@@ -37,7 +37,7 @@ data: install ## put the evaluation data in place (from DATA_SRC, default ../sha
 	$(PY) -m campus_shared.assets data --source $(DATA_SRC) --dest data
 
 demo: install ## run the pipeline on the PETS09 clip with the embedded default and print a summary
-	$(PY) -m campus_tools.demo $(DEMO_ARGS)
+	@$(PY) -m campus_tools.demo $(DEMO_ARGS)
 
 # No blanket reruns: a test that still needs one carries @pytest.mark.flaky(reruns=N, reason=...).
 # Coverage (pytest-cov, with the services started as processes; [tool.coverage.*] in pyproject.toml) is

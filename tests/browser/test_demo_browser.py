@@ -10,7 +10,9 @@ arrow between the views once re-identification matched a walk). Screenshots go t
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -21,6 +23,7 @@ from campus_shared.paths import REPO_ROOT, default_data_dir
 from playwright.sync_api import ViewportSize, sync_playwright
 
 from tests.browser.test_webapp_browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, _free_port
+from tests.support.eventually import eventually
 from tests.support.ready import http_ok
 
 pytestmark = [pytest.mark.browser, pytest.mark.e2e]
@@ -106,3 +109,85 @@ def test_demo_sign_in_and_pages(tmp_path: Path) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+#: Frames per pass of the clip in the looping test (about 3 s at the clip's 7 fps).
+LOOP_FRAMES = 20
+#: Passes the clip plays through before the editor is checked.
+LOOP_PASSES = 2
+
+
+def _restarts(log: Path) -> dict[str, int]:
+    """Detector runs after the first that each camera's tracker saw (its log line per restart)."""
+    counts: dict[str, int] = {}
+    for cam in re.findall(r"(\w+): the detector restarted", log.read_text(errors="replace")):
+        counts[cam] = counts.get(cam, 0) + 1
+    return counts
+
+
+@pytest.mark.timeout(400)
+def test_demo_keeps_snapshots_and_live_apply_after_the_clip_played_twice(tmp_path: Path) -> None:
+    """The interactive demo loops its clip: after two passes the editor still gets a snapshot, a saved
+    change is applied by the running detector and tracker, and SIGTERM ends it with the summary."""
+    if not (default_data_dir() / "pets09_s2l1" / "vtest.avi").is_file():
+        pytest.fail(f"PETS09 clip not found under {default_data_dir()}")
+    port = _free_port()
+    base = f"http://127.0.0.1:{port}"
+    out_log, err_log = tmp_path / "demo.out", tmp_path / "demo.err"
+    args = [sys.executable, "-m", "campus_tools.demo", "--port", str(port), "--max-frames", str(LOOP_FRAMES)]
+    with out_log.open("wb") as out, err_log.open("wb") as err:
+        proc = subprocess.Popen(args, stdout=out, stderr=err, cwd=REPO_ROOT, env=dict(os.environ))
+    try:
+
+        def running() -> None:
+            if proc.poll() is not None:
+                pytest.fail(f"the demo ended ({proc.returncode}):\n{err_log.read_text()[-3000:]}")
+
+        http_ok(f"{base}/healthz", timeout_s=START_TIMEOUT_S, alive=running, what="the demo serves /healthz")
+
+        def played_twice() -> None:
+            running()
+            counts = _restarts(err_log)
+            assert all(counts.get(cam, 0) >= LOOP_PASSES for cam in ("west", "east")), counts
+
+        eventually(played_twice, what=f"the clip played {LOOP_PASSES + 1} times", timeout_s=START_TIMEOUT_S)
+        assert "CampusTrack demo ready: web app on" in out_log.read_text()
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            try:
+                page = browser.new_page(viewport=DESKTOP)
+                errors: list[str] = []
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.set_default_timeout(WAIT_MS)
+                page.goto(f"{base}/")
+                page.click("#sign-in")
+                page.click("#demo-admin")
+                page.locator("#who").get_by_text("demo-admin").wait_for()
+                row = page.locator('#cameras tr[data-camera="east"]')
+                row.locator('[data-status="online"]').wait_for()
+
+                page.goto(f"{base}/#/cameras/east/draw")
+                page.locator('#snapshot[src^="blob:"]').wait_for()
+                corner = page.locator('.handle[data-kind="zones"][data-index="0"][data-k="0"]')
+                corner.focus()
+                page.keyboard.press("ArrowRight")
+                page.click("#save-drawing")
+                page.locator("#revision").get_by_text("revision 2").wait_for()
+
+                page.goto(f"{base}/#/cameras")
+                applied = page.locator('#cameras tr[data-camera="east"] td.rev-applied')
+                applied.get_by_text("2 / 2", exact=True).wait_for()
+                assert not errors, errors
+            finally:
+                browser.close()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 0, err_log.read_text()[-3000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = out_log.read_text()
+    assert "CampusTrack demo summary" in text
+    summary = json.loads(text.strip().splitlines()[-1])
+    assert summary["cameras"]["east"]["frames"] > LOOP_FRAMES * LOOP_PASSES, summary["cameras"]
+    assert "global_ids" in summary["legend"]

@@ -187,9 +187,12 @@ class DetectionWorker:
         return self.source_spec(new) != self.source_spec(old)
 
     def run(self, emit: Callable[[FrameResult], None], stop: threading.Event) -> None:
-        """Capture and detect until ``stop`` is set, a file source ends or ``max_frames`` are done."""
+        """Capture and detect until ``stop`` is set, a file source ends or ``max_frames`` are done.
+
+        With ``loop``, a file source that ends (or has played ``max_frames``) is opened again: a new run."""
         limit = self.settings.max_frames
         while not stop.is_set():
+            run_start = self.frames_done
             spec = self.source_spec(self.config)
             source = open_source(
                 spec,
@@ -212,14 +215,22 @@ class DetectionWorker:
                     emit(self._process(frame, motion))
                     self.dropped_capture = source.dropped
                     self.frames_done += 1
-                    if limit is not None and self.frames_done >= limit:
-                        log.info("stopping after %d frames (max_frames)", limit)
-                        return
+                    if limit is not None and self.frames_done - run_start >= limit:
+                        if not self.settings.loop:
+                            log.info("stopping after %d frames (max_frames)", limit)
+                            return
+                        break
             finally:
                 source.close()
-            if not reopen:
-                log.info("source %s ended", spec)
-                return
+            if reopen:
+                continue
+            if self.settings.loop and self.frames_done > run_start:
+                log.info(
+                    "source %s ended after %d frames; playing it again", spec, self.frames_done - run_start
+                )
+                continue
+            log.info("source %s ended", spec)
+            return
 
     def _process(self, frame: Frame, motion: CameraMotionEstimator) -> FrameResult:
         image = frame.image

@@ -37,6 +37,9 @@ class DetectorServiceSettings(ServiceSettings):
     inter_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads across operators")
     max_frames: int | None = Field(None, ge=1, description="stop after this many frames (tests, demos)")
     stop_at_end: bool = Field(True, description="end the service when a file source ends")
+    loop: bool = Field(
+        False, description="play a file source again when it ends (or after max_frames of it): the demo"
+    )
 
     @field_validator("crop_cols", mode="before")
     @classmethod

@@ -20,12 +20,16 @@ DEFAULT_PORT = 8000
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m campus_tools.demo",
-        description="Run the whole suite on the PETS09 clip in one process (embedded default).",
+        description="Run the whole suite on the PETS09 clip in one process (embedded default). "
+        "Interactive: serves the web app and loops the clip until Ctrl-C or SIGTERM, then prints a summary. "
+        "--headless: serves nothing, plays the clip once and writes only one JSON line to stdout.",
     )
     p.add_argument("--source", type=Path, default=None, help="video file (default: the PETS09 clip)")
     p.add_argument("--gt", type=Path, default=None, help="PETS09 gt.txt for the map calibration")
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
-    p.add_argument("--headless", action="store_true", help="no web app; print one JSON summary line")
+    p.add_argument(
+        "--headless", action="store_true", help="serve nothing; play once; one JSON summary line on stdout"
+    )
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--realtime", action="store_true", help="play at the clip's rate (the default)")
     speed.add_argument(
@@ -33,7 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--host", default="127.0.0.1", help="web app address")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help="web app port")
-    p.add_argument("--exit-at-end", action="store_true", help="interactive: stop when the clip ends")
+    p.add_argument(
+        "--exit-at-end", action="store_true", help="interactive: play the clip once and stop at its end"
+    )
     p.add_argument("--real", action="store_true", help="use the servers of the services' settings (env)")
     return p
 

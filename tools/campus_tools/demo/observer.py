@@ -15,6 +15,25 @@ from campus_shared.topics import ANY, TopicTree
 MIN_TRACK_FRAMES = 7
 #: The summary observer's queue per subscription (it must not drop the tracks it counts).
 OBSERVER_QUEUE = 100_000
+#: What each field of the summary means (in the JSON as ``legend``, and printed under the human summary).
+LEGEND: dict[str, str] = {
+    "frames": "tracks messages the camera's tracker published (one per detector frame; every pass of the "
+    "clip when it loops)",
+    "fps": "those frames per second of wall time",
+    "tracks": "distinct person track ids of the camera's tracker (one per person per appearance; a person "
+    "lost and found again gets a new one)",
+    "people_seen": f"tracks followed for at least {MIN_TRACK_FRAMES} frames (shorter ones are flicker)",
+    "global_ids": "distinct campus-wide ids on those tracks; can exceed tracks: a track starts with its own "
+    "global id and takes the other camera's when re-identification matches it, so one track can carry two",
+    "crossings": "line crossings counted, per camera, line and direction name",
+    "handoffs": "exits and entries the trackers handed to re-identification; identities: its answers; "
+    "matched: answers that found the same person in the other camera",
+    "events": "tracker events published, by type",
+    "crowd_alerts": "crowding events that started (a zone over its crowd threshold)",
+    "occupancy_updates": "retained occupancy messages published",
+    "clip_wall_s": "seconds the detectors played (all passes)",
+    "exit_codes": "each service's exit code (0: clean); the demo exits 1 when one is not 0",
+}
 
 
 @dataclasses.dataclass
@@ -128,6 +147,7 @@ class Observer:
             "events": dict(sorted(self.events.items())),
             "crowd_alerts": self.crowd_alerts,
             "occupancy_updates": self.occupancy_updates,
+            "legend": LEGEND,
         }
 
 
@@ -149,3 +169,6 @@ def print_summary(summary: dict[str, Any]) -> None:
     print(f"  crowd alerts      {summary['crowd_alerts']}")
     if summary.get("ingest"):
         print(f"  ingest            {summary['ingest']['points_written']} points written (embedded InfluxDB)")
+    print("  what the numbers mean:")
+    for field in ("tracks", "people_seen", "global_ids", "handoffs"):
+        print(f"    {field}: {LEGEND[field]}")

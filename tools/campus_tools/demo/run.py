@@ -1,5 +1,13 @@
 """Starting, playing and stopping the demo suite: the services as they are (``run_service``), on the
-embedded stand-ins or, with ``--real``, on the servers their settings name."""
+embedded stand-ins or, with ``--real``, on the servers their settings name.
+
+Interactive (the default), the detectors play the clip in a loop (each pass is a new detector run, which the
+tracker tracks from its first frame), so snapshots and live config changes keep working for as long as the
+demo runs; SIGTERM or Ctrl-C stops it and prints the summary. Headless (``--headless``), nothing is served:
+the demo publishes the cameras' retained configs itself instead of running the config service's HTTP API,
+plays the clip once and prints only the JSON summary on stdout (logs go to stderr). ``--exit-at-end`` plays
+the clip once in the interactive demo too. SIGTERM during the clip ends it early, with the summary.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +15,9 @@ import argparse
 import asyncio
 import contextlib
 import dataclasses
+import datetime as dt
+import logging
+import signal
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -25,6 +36,7 @@ from campus_shared.membus import MemoryBroker, MemoryBus
 from campus_shared.mqtt import LastWill, MqttBus, MqttSettings, Subscription
 from campus_shared.paths import default_data_dir
 from campus_shared.runtime import run_service
+from campus_shared.schemas.v1 import ConfigMessage
 from campus_shared.topics import ANY, TopicTree
 from campus_tracker.app import TrackerService
 from campus_tracker.settings import TrackerServiceSettings
@@ -32,7 +44,7 @@ from campus_tracker.settings import TrackerServiceSettings
 from campus_tools.demo.cameras import DEBIAN_CLIP, PETS09_FPS, VIEWS, camera_configs, default_clip, default_gt
 from campus_tools.demo.config_api import DemoConfigApiService, seed_configs
 from campus_tools.demo.influx_sink import MemorySink
-from campus_tools.demo.observer import OBSERVER_QUEUE, Observer, print_summary
+from campus_tools.demo.observer import OBSERVER_QUEUE, Observer
 from campus_tools.demo.redis_server import EmbeddedRedis
 from campus_tools.demo.sso import SSO_AUDIENCE, SSO_PATH, DemoIssuer
 
@@ -47,6 +59,10 @@ CONFIG_WAIT_S = 30.0
 TRACKER_QUEUE_FRAMES = 4096
 #: Heartbeat of every demo service, seconds.
 HEARTBEAT_S = 2.0
+#: Producer of the retained configs the headless demo publishes itself.
+HEADLESS_CONFIG_PRODUCER = "demo/headless"
+
+log = logging.getLogger("campus_tools.demo")
 
 
 class DemoError(Exception):
@@ -65,6 +81,8 @@ class _Plan:
     workdir: Path
     redis_url: str | None
     broker: MemoryBroker | None
+    #: Play the clip again and again until stopped (the interactive demo).
+    loop: bool = False
 
 
 def _bus_factory(broker: MemoryBroker | None) -> Callable[[MqttSettings, LastWill], MqttBus] | None:
@@ -99,8 +117,9 @@ async def run_demo(args: argparse.Namespace) -> dict[str, Any]:
             workdir=workdir,
             redis_url=redis_url,
             broker=None if args.real else MemoryBroker(),
+            loop=not (args.headless or args.exit_at_end),
         )
-        return await _run(plan, camera_configs(source, gt), exit_at_end=args.headless or args.exit_at_end)
+        return await _run(plan, camera_configs(source, gt))
     raise AssertionError("unreachable")  # pragma: no cover
 
 
@@ -209,13 +228,26 @@ def _observer_bus(broker: MemoryBroker | None, api_settings: ConfigApiSettings) 
 
 
 async def _play(
-    tg: asyncio.TaskGroup, runner: _Runner, suite: _Suite, observer: Observer, plan: _Plan, t0: float
+    det_tasks: list[asyncio.Task[None]],
+    runner: _Runner,
+    suite: _Suite,
+    observer: Observer,
+    plan: _Plan,
+    t0: float,
+    stop_requested: asyncio.Event,
 ) -> dict[str, Any]:
-    """Run the detectors to the clip's end, wait for the bus to drain, and return the summary."""
+    """Run the detectors to the clip's end (or until a stop is requested: always, when they loop), wait for
+    the bus to drain, and return the summary."""
     clip_t0 = time.monotonic()
-    det_tasks = [
-        tg.create_task(runner.run(f"detector_{s.camera_id}", d, s, "detectors")) for d, s in suite.detectors
-    ]
+    stop_wait: asyncio.Task[object] = asyncio.create_task(stop_requested.wait())
+    playing: set[asyncio.Task[Any]] = set(det_tasks)
+    try:
+        while playing and not stop_requested.is_set():
+            _done, playing = await asyncio.wait({*playing, stop_wait}, return_when=asyncio.FIRST_COMPLETED)
+            playing.discard(stop_wait)
+    finally:
+        stop_wait.cancel()
+    runner.stops["detectors"].set()
     await asyncio.gather(*det_tasks)
     await _drain(observer)
     clip_s = time.monotonic() - clip_t0
@@ -233,7 +265,34 @@ async def _play(
     return summary
 
 
-async def _run(plan: _Plan, configs: list[CameraConfig], *, exit_at_end: bool) -> dict[str, Any]:
+def _stop_on_signals(stop_requested: asyncio.Event) -> Callable[[], None]:
+    """SIGTERM and SIGINT set ``stop_requested`` (the demo then stops in order and prints its summary);
+    returns the function that puts the default handlers back."""
+    loop = asyncio.get_running_loop()
+    signals = (signal.SIGTERM, signal.SIGINT)
+    for sig in signals:
+        loop.add_signal_handler(sig, stop_requested.set)
+
+    def restore() -> None:
+        for sig in signals:
+            loop.remove_signal_handler(sig)
+
+    return restore
+
+
+async def _publish_configs(bus: MqttBus, topics: TopicTree, heads: Sequence[CameraConfig]) -> None:
+    """The headless demo's stand-in for the config service: each camera's stored config, retained."""
+    for head in heads:
+        msg = ConfigMessage(
+            camera_id=head.camera_id,
+            captured_at=head.updated_at or dt.datetime.now(dt.UTC),
+            producer=HEADLESS_CONFIG_PRODUCER,
+            config=head,
+        )
+        await bus.publish(topics.config(head.camera_id), msg)
+
+
+async def _run(plan: _Plan, configs: list[CameraConfig]) -> dict[str, Any]:
     """Start the services in order, play the clip, summarise, stop them in order."""
     t0 = time.monotonic()
     suite = await _build(plan, configs)
@@ -241,13 +300,36 @@ async def _run(plan: _Plan, configs: list[CameraConfig], *, exit_at_end: bool) -
     observer_bus = _observer_bus(plan.broker, suite.api_settings)
     observer = Observer(observer_bus, topics)
     runner = _Runner(_bus_factory(plan.broker))
+    stop_requested = asyncio.Event()
+    restore_signals = _stop_on_signals(stop_requested)
+    try:
+        return await _run_suite(plan, suite, topics, observer_bus, observer, runner, stop_requested, t0)
+    finally:
+        restore_signals()
+
+
+async def _run_suite(
+    plan: _Plan,
+    suite: _Suite,
+    topics: TopicTree,
+    observer_bus: MqttBus,
+    observer: Observer,
+    runner: _Runner,
+    stop_requested: asyncio.Event,
+    t0: float,
+) -> dict[str, Any]:
     async with asyncio.TaskGroup() as tg:
         obs_bus_task = tg.create_task(observer_bus.run())
         await observer_bus.wait_connected(10)
         obs_task = tg.create_task(observer.run())
         statuses = observer_bus.subscribe(topics.status(ANY, ANY))
-        api_task = tg.create_task(runner.run("config_api", suite.api, suite.api_settings, "api"))
-        http_port = await suite.api.wait_started(30)
+        api_task: asyncio.Task[None] | None = None
+        http_port = 0
+        if plan.headless:
+            await _publish_configs(observer_bus, topics, suite.heads)
+        else:
+            api_task = tg.create_task(runner.run("config_api", suite.api, suite.api_settings, "api"))
+            http_port = await suite.api.wait_started(30)
         await _wait_configs(observer, suite.heads)
         others = [
             tg.create_task(runner.run("tracker", *suite.tracker, "tracker")),
@@ -258,19 +340,30 @@ async def _run(plan: _Plan, configs: list[CameraConfig], *, exit_at_end: bool) -
         # (QoS 0) would reach no tracker.
         await _wait_online(statuses, {"tracker", "reid", "ingest"})
         await asyncio.sleep(0.3)  # let the subscriptions settle before the first frame
+        url = f"http://{plan.host}:{http_port}/"
         if not plan.headless:
-            print(f"CampusTrack demo: web app on http://{plan.host}:{http_port}/ (demo sign-in)", flush=True)
-        summary = await _play(tg, runner, suite, observer, plan, t0)
-        if not exit_at_end:
-            print_summary(summary)
-            print("clip ended; the web app stays up until Ctrl-C", flush=True)
-            with contextlib.suppress(asyncio.CancelledError):
-                await asyncio.Event().wait()
+            print(f"CampusTrack demo: starting; the web app will be on {url}", flush=True)
+        det_tasks = [
+            tg.create_task(runner.run(f"detector_{s.camera_id}", d, s, "detectors"))
+            for d, s in suite.detectors
+        ]
+        if not plan.headless:
+            await _wait_online(statuses, {"detector"}, count=len(suite.detectors))
+            how = "the clip plays in a loop" if plan.loop else "one pass of the clip"
+            print(
+                f"CampusTrack demo ready: web app on {url} (demo sign-in); {how}; "
+                "Ctrl-C or SIGTERM stops it and prints the summary",
+                flush=True,
+            )
+        summary = await _play(det_tasks, runner, suite, observer, plan, t0, stop_requested)
+        if not plan.loop and not plan.headless and not stop_requested.is_set():
+            log.info("clip ended")
         for name in ("tracker", "reid", "ingest"):
             runner.stops[name].set()
         await asyncio.gather(*others)
         runner.stops["api"].set()
-        await api_task
+        if api_task is not None:
+            await api_task
         obs_task.cancel()
         obs_bus_task.cancel()
     summary["exit_codes"] = dict(sorted(runner.codes.items()))
@@ -290,6 +383,7 @@ def _detector_settings(
         source_fps=PETS09_FPS,
         crop_cols=cols,
         max_frames=plan.max_frames,
+        loop=plan.loop,
         intra_op_threads=1,
     )
 
@@ -305,15 +399,19 @@ async def _wait_configs(observer: Observer, heads: Sequence[CameraConfig]) -> No
         await asyncio.sleep(0.05)
 
 
-async def _wait_online(statuses: Subscription[Any], services: set[str]) -> None:
-    """Wait until each of ``services`` has published an ``online`` status (up to ``CONFIG_WAIT_S``)."""
+async def _wait_online(statuses: Subscription[Any], services: set[str], count: int = 1) -> None:
+    """Wait until ``count`` instances of each of ``services`` have published an ``online`` status (up to
+    ``CONFIG_WAIT_S``)."""
     waiting = set(services)
+    online: dict[str, set[str]] = {}
     try:
         async with asyncio.timeout(CONFIG_WAIT_S):
             while waiting:
                 msg = (await statuses.get()).message
-                if msg.state == "online":
-                    waiting.discard(msg.service)
+                if msg.state == "online" and msg.service in waiting:
+                    online.setdefault(msg.service, set()).add(msg.instance)
+                    if len(online[msg.service]) >= count:
+                        waiting.discard(msg.service)
     except TimeoutError as exc:
         raise DemoError(f"{', '.join(sorted(waiting))} did not come online within {CONFIG_WAIT_S} s") from exc
 

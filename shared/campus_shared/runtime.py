@@ -34,7 +34,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
-from pydantic import Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from campus_shared.errors import CampusError
@@ -299,9 +299,15 @@ class _Run:
     async def _work(self) -> None:
         try:
             await self.service.run(self.ctx)
-        except Exception:
+        except Exception as exc:
             self.failed = True
-            log.exception("%s crashed", self.name)
+            cause = known_cause(exc)
+            if cause is None:
+                log.exception("%s crashed", self.name)
+            else:
+                # a known failure (a missing source, an unusable model): its message is the whole story
+                log.error("%s stopped: %s", self.name, cause)  # noqa: TRY400 - the cause, not a traceback
+                log.debug("%s: where it was raised", self.name, exc_info=exc)
         finally:
             self.ctx.stopping.set()
 
@@ -509,17 +515,45 @@ class ShutdownWatchdog:
         threading.Thread(target=watch, name=f"{self.name}-shutdown-watchdog", daemon=True).start()
 
 
+def leaf_errors(exc: BaseException) -> list[BaseException]:
+    """The exceptions inside ``exc``'s (nested) exception groups, or ``[exc]``."""
+    if isinstance(exc, BaseExceptionGroup):
+        return [leaf for sub in exc.exceptions for leaf in leaf_errors(sub)]
+    return [exc]
+
+
+def known_cause(exc: BaseException) -> str | None:
+    """One line naming why a service failed, when every error inside ``exc`` is one of the suite's own
+    (``CampusError``: raised with a message that says what is wrong); None for anything else (a bug: its
+    traceback is what a developer needs)."""
+    leaves = leaf_errors(exc)
+    if not leaves or not all(isinstance(e, CampusError) for e in leaves):
+        return None
+    return "; ".join(dict.fromkeys(str(e) or type(e).__name__ for e in leaves))
+
+
 def _settings_help(settings_cls: type[ServiceSettings]) -> str:
     prefix = str(settings_cls.model_config.get("env_prefix", ""))
     lines = [f"settings (environment variables, prefix {prefix}, nested with __):"]
     for fname, finfo in settings_cls.model_fields.items():
         desc = finfo.description or ""
-        default = finfo.get_default(call_default_factory=False)
-        shown = "" if default is None or callable(default) else f" [default: {default!r}]"
-        if hasattr(default, "model_fields"):
-            shown = f" (nested: {', '.join(default.model_fields)})"
+        if finfo.is_required():
+            shown = " (required)"
+        else:
+            # a default factory (the host name, the models folder) is evaluated: the help shows the real value
+            default = finfo.get_default(call_default_factory=True, validated_data={})
+            shown = "" if default is None else f" [default: {_shown_default(default)}]"
+            if isinstance(default, BaseModel):
+                shown = f" (nested: {', '.join(type(default).model_fields)})"
         lines.append(f"  {prefix}{fname.upper()}{shown} {desc}".rstrip())
     return "\n".join(lines)
+
+
+def _shown_default(value: object) -> str:
+    """A default as a person would type it in the environment (paths and strings unquoted)."""
+    if isinstance(value, (str, os.PathLike)):
+        return os.fspath(value)
+    return repr(value)
 
 
 def _redacted(settings: ServiceSettings) -> dict[str, Any]:
@@ -564,7 +598,7 @@ def service_main(
         return 2 if problems else 0
     if problems:
         for problem in problems:
-            log.error("%s", problem)
+            log.error("%s cannot start: %s", name, problem)
         return 2
     try:
         service = build(settings)

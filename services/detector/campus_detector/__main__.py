@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import sys
+from pathlib import Path
 
 from campus_shared.assets import AssetError, verify_model
 from campus_shared.errors import CampusError
@@ -26,9 +28,25 @@ def _check(settings: DetectorServiceSettings) -> list[str]:
             verify_model(settings.models_dir / model)
         except (AssetError, CampusError) as exc:
             problems.append(str(exc))
-    if not (settings.source or config.source):
+    spec = settings.source or config.source
+    if not spec:
         problems.append("no video source: set CAMPUS_DETECTOR_SOURCE or the camera config's source")
+    elif (problem := _file_source_problem(spec)) is not None:
+        problems.append(problem)
     return problems
+
+
+def _file_source_problem(spec: str) -> str | None:
+    """Why a file or folder source cannot be read (None: it can, or the source is a stream or camera index,
+    which only a connection can check)."""
+    if spec.isdigit() or "://" in spec:
+        return None
+    path = Path(spec)
+    if not path.exists():
+        return f"video source {spec} not found (CAMPUS_DETECTOR_SOURCE or the camera config's source)"
+    if path.is_file() and not os.access(path, os.R_OK):
+        return f"video source {spec} is not readable by this user"
+    return None
 
 
 def main() -> int:

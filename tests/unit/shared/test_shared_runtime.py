@@ -5,9 +5,20 @@ import datetime as dt
 import pytest
 from campus_shared.codec import encode
 from campus_shared.config import CameraConfig
-from campus_shared.errors import CampusError, MessageError
+from campus_shared.errors import CampusError, ConfigError, MessageError
 from campus_shared.live_config import ConfigFollower
-from campus_shared.runtime import RateMeter, Sequencer, ServiceSettings, load_settings, unknown_env_vars
+from campus_shared.runtime import (
+    RateMeter,
+    Sequencer,
+    Service,
+    ServiceSettings,
+    _settings_help,
+    known_cause,
+    leaf_errors,
+    load_settings,
+    service_main,
+    unknown_env_vars,
+)
 from campus_shared.schemas.v1 import ConfigMessage
 from pydantic_settings import SettingsConfigDict
 
@@ -72,3 +83,41 @@ def test_config_follower_applies_only_newer_and_keeps_last_good() -> None:
     assert f.error is None  # the error clears once a good revision is applied
     assert f.offer(_msg(9, camera="cam2")).action == "reject"
     assert f.revision == 3
+
+
+def test_a_known_failure_is_one_line_and_a_bug_is_not() -> None:
+    nested = ExceptionGroup(
+        "unhandled errors in a TaskGroup",
+        [ExceptionGroup("inner", [ConfigError("video file /nope.mp4 not found")])],
+    )
+    assert known_cause(nested) == "video file /nope.mp4 not found"
+    twice = ExceptionGroup("g", [ConfigError("a"), ConfigError("a"), ConfigError("b")])
+    assert known_cause(twice) == "a; b"
+    bug = ExceptionGroup("g", [ConfigError("a"), KeyError("x")])
+    assert known_cause(bug) is None, "a bug keeps its traceback"
+    assert known_cause(ValueError("x")) is None
+    assert leaf_errors(nested)[0].args == ("video file /nope.mp4 not found",)
+
+
+def test_help_shows_real_defaults() -> None:
+    text = _settings_help(DemoSettings)
+    assert "PydanticUndefined" not in text
+    assert "CAMPUS_DEMO_CAMERA [default: cam1]" in text
+    instance = DemoSettings.model_fields["instance"].get_default(call_default_factory=True, validated_data={})
+    assert f"CAMPUS_DEMO_INSTANCE [default: {instance}]" in text
+
+
+def test_service_main_reports_a_failed_check_in_one_line(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.delenv("CAMPUS_DEMO_CAMERA", raising=False)
+
+    def never_built(settings: DemoSettings) -> Service:
+        raise AssertionError("a failed check must not build the service")
+
+    code = service_main(
+        "demo", "a test service", DemoSettings, never_built, lambda s: ["source x not found"], []
+    )
+    assert code == 2
+    errors = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert errors == ["demo cannot start: source x not found"]

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from campus_shared.errors import CampusError
 
-class DetectorError(Exception):
-    """A detector model, source or setting cannot be used (the message says which and why)."""
+
+class DetectorError(CampusError):
+    """A detector model, source or setting cannot be used (the message says which and why).
+
+    A ``CampusError``: when it ends the service, the runtime logs its message as one line (no traceback)."""

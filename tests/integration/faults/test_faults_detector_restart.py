@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from campus_shared.mqtt import MqttBus, MqttSettings
+from campus_shared.paths import default_data_dir
 from campus_shared.schemas.v1 import DetectionsMessage, TracksMessage
 from campus_shared.topics import TopicTree
 
@@ -26,7 +27,7 @@ pytestmark = pytest.mark.integration
 
 CAMERA = "cam1"
 #: PETS09-S2L1: people in view from the first frame, 795 frames (the run is cut long before the end).
-CLIP = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "pets09_s2l1" / "vtest.avi"
+CLIP = default_data_dir() / "pets09_s2l1" / "vtest.avi"
 #: Frames the tracker tracks from the first run before the detector is killed.
 FIRST_RUN_FRAMES = 30
 

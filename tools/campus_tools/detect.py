@@ -25,12 +25,12 @@ from campus_detector.core.filters import PERSON_CLASS_ID
 from campus_detector.core.picodet import PICODET_INPUT_HW
 from campus_shared.paths import default_models_dir
 
+from campus_tools.cli import EXIT_RUNTIME, EXIT_USAGE, add_version, progress_bar
+
 #: Default input (height, width) of the offline tools: PETS09's native 576x768 (scale 1, no resampling).
 OFFLINE_INPUT_HW: tuple[int, int] = (576, 768)
 #: Default score threshold of the offline tools: low, so ByteTrack's second stage gets the weak boxes.
 OFFLINE_SCORE_THRESHOLD = 0.1
-#: Progress is printed every this many frames.
-PROGRESS_EVERY_FRAMES = 100
 
 
 def parse_hw(text: str) -> tuple[int, int]:
@@ -106,7 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="COCO class ids to write (default: 0, person)",
     )
     parser.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads (default 2)")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    add_version(parser)
     return parser
 
 
@@ -121,24 +122,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         source = ImageFolderSource(args.source) if args.source.is_dir() else VideoFileSource(args.source)
     except DetectorError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     args.out.parent.mkdir(parents=True, exist_ok=True)
     total = source.frame_count
     started = time.perf_counter()
     frames = boxes = 0
     try:
-        with source, args.out.open("w", encoding="utf-8") as out:
+        with (
+            source,
+            args.out.open("w", encoding="utf-8") as out,
+            progress_bar(args.source.name, total or None, enabled=not args.quiet) as advance,
+        ):
             for frame in source:
                 dets = detector.detect(frame.image)
                 write_mot_rows(out, frame.index + 1, dets)
                 frames += 1
                 boxes += len(dets)
-                if not args.quiet and frames % PROGRESS_EVERY_FRAMES == 0:
-                    rate = frames / (time.perf_counter() - started)
-                    print(f"  {frames}/{total or '?'} frames, {rate:.1f} FPS", file=sys.stderr, flush=True)
+                advance(1)
     except DetectorError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_RUNTIME
     wall = time.perf_counter() - started
     fps = frames / wall if wall else 0.0
     print(f"{frames} frames, {boxes} detections, {wall:.2f} s, {fps:.1f} FPS -> {args.out}")

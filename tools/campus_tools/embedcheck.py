@@ -20,6 +20,7 @@ from campus_detector.adapters.embedder import DEFAULT_EMBEDDER_FILE, Embedder
 from campus_reid.core.errors import ReidError
 from campus_shared.paths import default_data_dir, default_models_dir
 
+from campus_tools.cli import add_version
 from campus_tools.retrieval import RetrievalScores, retrieval_scores
 
 #: The crops folder inside the data folder.
@@ -73,6 +74,7 @@ def check_model(crops: CropSet, model_path: Path) -> RetrievalScores:
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI entry point; prints one line per model and returns the exit code."""
     parser = argparse.ArgumentParser(prog="python -m campus_tools.embedcheck", description=__doc__)
+    add_version(parser)
     parser.add_argument("--data", type=Path, default=None, help="data folder (default: the shared one)")
     parser.add_argument("--models", type=Path, default=None, help="models folder (default: the shared one)")
     parser.add_argument("--model", action="append", default=None, help="model file (repeatable)")

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from campus_tracker.core.errors import TrackerError
 
+from campus_tools.cli import add_version
 from campus_tools.motio import iter_split, read_seqinfo
 from campus_tools.scene_args import check_single_or_split
 
@@ -211,6 +212,7 @@ def _parser() -> argparse.ArgumentParser:
             "--mot15 for MOT15-style gt such as PETS09-S2L1 (rows with conf 1, no classes)."
         ),
     )
+    add_version(p)
     p.add_argument("--gt", type=Path, help="one sequence: gt.txt")
     p.add_argument("--seqinfo", type=Path, help="one sequence: seqinfo.ini")
     p.add_argument("--res", type=Path, help="one sequence: result file (frame,id,x,y,w,h,score,...)")

@@ -21,6 +21,7 @@ import numpy.typing as npt
 from campus_tracker.core import ByteTracker, IdAllocator, TrackerConfig, TrackerStep
 from campus_tracker.core.errors import TrackerError
 
+from campus_tools.cli import add_version
 from campus_tools.motio import (
     MotDetections,
     SeqInfo,
@@ -143,6 +144,7 @@ def _parser() -> argparse.ArgumentParser:
             "Either one sequence (--det, --seqinfo, --out) or a whole split (--mot-dir, --out-dir)."
         ),
     )
+    add_version(p)
     p.add_argument("--det", type=Path, help="detections det.txt (frame,-1,x,y,w,h,score,...; any row order)")
     p.add_argument("--seqinfo", type=Path, help="the sequence's seqinfo.ini (frame rate, length)")
     p.add_argument("--out", type=Path, help="result file to write (overwritten; folders created)")

@@ -37,6 +37,7 @@ from campus_tracker.core.scene import SceneEngine, SceneEvent, SceneStep, SceneT
 from campus_tracker.core.scene.bridge import ClassIds
 from pydantic import ValidationError
 
+from campus_tools.cli import add_version
 from campus_tools.motio import read_seqinfo
 from campus_tools.scene_args import add_scene_args as add_scene_args  # re-exported for the offline tools
 from campus_tools.scene_reference import CountSummary, count_paths
@@ -381,6 +382,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m campus_tools.scene",
         description="Run the scene rules over MOTChallenge tracks (results or gt); print the counts as JSON.",
     )
+    add_version(p)
     p.add_argument("--tracks", type=Path, required=True, help="frame,id,x,y,w,h[,conf,...] rows")
     p.add_argument("--seqinfo", type=Path, required=True, help="seqinfo.ini (frame rate and size)")
     p.add_argument("--min-conf", type=float, default=None, help="keep rows whose column 7 is >= this (gt)")

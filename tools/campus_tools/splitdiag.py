@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from campus_tools.cli import add_version
 from campus_tools.splitscore import Rows, link_scores, view_rows
 from campus_tools.splitview.rows import read_gt
 from campus_tools.splitview.views import Cols, parse_cols
@@ -118,6 +119,7 @@ def diagnose(report_dir: Path, gt_path: Path, west: Cols, east: Cols) -> list[st
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI entry point."""
     p = argparse.ArgumentParser(prog="python -m campus_tools.splitdiag", description=__doc__.split("\n\n")[0])
+    add_version(p)
     p.add_argument("--out-dir", type=Path, required=True, help="a splitview run's output folder")
     p.add_argument("--gt", type=Path, required=True, help="MOTChallenge gt.txt of the video")
     p.add_argument("--west-cols", type=parse_cols, default=Cols(0, 352), help="west view columns A:B")

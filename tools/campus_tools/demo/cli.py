@@ -10,6 +10,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from campus_tools.cli import add_version
 from campus_tools.demo.observer import print_summary
 from campus_tools.demo.run import DemoError, run_demo
 
@@ -24,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
         "Interactive: serves the web app and loops the clip until Ctrl-C or SIGTERM, then prints a summary. "
         "--headless: serves nothing, plays the clip once and writes only one JSON line to stdout.",
     )
+    add_version(p)
     p.add_argument("--source", type=Path, default=None, help="video file (default: the PETS09 clip)")
     p.add_argument("--gt", type=Path, default=None, help="PETS09 gt.txt for the map calibration")
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")

@@ -11,6 +11,7 @@ from pathlib import Path
 from campus_reid.core.errors import ReidError
 from campus_tracker.core.handoff import DEFAULT_ENTRY_RETRIES
 
+from campus_tools.cli import add_version
 from campus_tools.splitview.run import run
 from campus_tools.splitview.views import SPLIT_APPEARANCE_VETO, Cols, parse_cols
 
@@ -23,6 +24,7 @@ DESCRIPTION = (
 def build_parser() -> argparse.ArgumentParser:
     """The benchmark's options."""
     p = argparse.ArgumentParser(prog="python -m campus_tools.splitview", description=DESCRIPTION)
+    add_version(p)
     p.add_argument("--video", type=Path, required=True, help="the video (PETS09-S2L1 vtest.avi)")
     p.add_argument("--gt", type=Path, required=True, help="MOTChallenge gt.txt of the video")
     p.add_argument("--seqinfo", type=Path, required=True, help="seqinfo.ini (frame rate, size)")
@@ -69,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep detections and embeddings here for faster reruns (development; embedding costs then "
         "count only the crops computed in this run)",
     )
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     return p
 
 

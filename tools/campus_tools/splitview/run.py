@@ -14,6 +14,7 @@ from campus_reid.adapters.memory_store import MemoryGalleryStore
 from campus_reid.settings import match_rule_from
 from campus_shared.paths import default_models_dir
 
+from campus_tools.cli import progress_bar
 from campus_tools.motio import read_seqinfo
 from campus_tools.splitview.cache import FrameCache
 from campus_tools.splitview.handoffs import Counters, handle_requests
@@ -46,9 +47,13 @@ async def run(args: argparse.Namespace) -> SplitReport:
     counters = Counters()
     frames = 0
     start = time.perf_counter()
-    with source:
+    total = source.frame_count or None
+    if total is not None and args.max_frames is not None:
+        total = min(total, args.max_frames)
+    with source, progress_bar(args.video.name, total, enabled=not args.quiet) as advance:
         for frame in source:
             frames += 1
+            advance(1)
             t_s = frame.index / fps
             for cam in (west, east):
                 requests = step_camera(cam, frames, t_s, frame.image, embedder, cache)

@@ -2,7 +2,7 @@
 
     python -m campus_tools.pipeline --source clip.mp4 --out OUT.txt
         [--fps F] [--seqinfo seqinfo.ini] [--resize WxH] [--max-frames N] [--model M] [--input-size HxW]
-        [--conf C] [--threads T]
+        [--conf C] [--threads T] [--scene SCENE.json] [--render PREVIEW.mp4]
 
 It runs the services' ``Detector`` and ``campus_tracker.core.ByteTracker``. A video is read by
 ``campus_tools.video.TolerantVideoSource`` (a reader thread, so decoding overlaps inference; a frame that
@@ -27,6 +27,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -45,8 +46,12 @@ from campus_tools.cli import EXIT_OK, EXIT_RUNTIME, EXIT_USAGE, UsageError, add_
 from campus_tools.detect import parse_hw, parse_wh, resolve_model
 from campus_tools.motio import read_frame_rate, write_results
 from campus_tools.offline import load_config
+from campus_tools.render import Overlay, PreviewWriter
 from campus_tools.scene_args import add_scene_args
 from campus_tools.video import TolerantVideoSource, VideoError, decoded_fraction, probe_video
+
+if TYPE_CHECKING:  # imported when --scene asks for it (start-up time is measured)
+    from campus_tools.scene import SceneRecorder
 
 #: Default model input (height, width): PETS09's native 576x768, so the frame is not resampled.
 PIPELINE_INPUT_HW: tuple[int, int] = (576, 768)
@@ -297,11 +302,14 @@ def run_pipeline(
     show_progress: bool = False,
     on_step: Callable[[int, TrackerStep, npt.NDArray[np.int64]], object] | None = None,
     plan: SourcePlan | None = None,
+    on_frame: Callable[[int, npt.NDArray[np.uint8], TrackerStep], object] | None = None,
 ) -> PipelineResult:
     """Detect and track every frame of the source, write the MOTChallenge results.
 
     ``on_step(frame_1based, step, class_ids)`` sees every frame's tracker step and the class of each
-    detection row given to the tracker (the scene recorder of ``--scene``). ``show_progress``: a progress
+    detection row given to the tracker (the scene recorder of ``--scene``); ``on_frame(frame_1based, image,
+    step)`` then sees the frame as detected on (resized when ``resize_wh``; the step's boxes are in the
+    original frame's pixels: the preview of ``--render``). ``show_progress``: a progress
     bar on stderr. Raises ``UsageError`` (bad arguments), ``VideoError`` (an unreadable source, or fewer
     than ``MIN_DECODED_FRACTION`` of its frames decoded: nothing is written then) or ``PipelineError``."""
     plan = plan or plan_source(settings)
@@ -351,6 +359,8 @@ def run_pipeline(
                 step = tracker.update(boxes, dets.scores, warp=warp)
                 if on_step is not None:
                     on_step(frame.index + 1, step, dets.class_ids)
+                if on_frame is not None:
+                    on_frame(frame.index + 1, image, step)
                 count += 1
                 if len(step):
                     out_frames.append(np.full(len(step), frame.index + 1, dtype=np.int64))
@@ -481,9 +491,48 @@ def _parser() -> argparse.ArgumentParser:
         help="after the run, time N bare session.run calls at the same input and print the ratio",
     )
     add_scene_args(p)
+    p.add_argument(
+        "--render",
+        type=Path,
+        default=None,
+        metavar="OUT.mp4",
+        help="write an annotated preview: track boxes and ids, and with --scene its zones (people inside), "
+        "lines (crossings per direction) and totals",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line instead")
     return p
+
+
+@dataclass
+class _Preview:
+    """``--render``: each frame annotated with its tracks and, with a scene, the scene's state now."""
+
+    writer: PreviewWriter
+    scene: SceneRecorder | None
+    original_wh: tuple[int, int]
+
+    def on_frame(self, frame: int, image: npt.NDArray[np.uint8], step: TrackerStep) -> None:
+        boxes = np.asarray(step.boxes_xyxy, dtype=np.float64)
+        ih, iw = image.shape[:2]
+        ow, oh = self.original_wh
+        if (iw, ih) != (ow, oh):  # the step's boxes are in the original frame's pixels
+            boxes = boxes * np.array([iw / ow, ih / oh, iw / ow, ih / oh])
+        people: dict[str, int] = {}
+        crowded: frozenset[str] = frozenset()
+        lines: dict[str, dict[str, int]] = {}
+        if self.scene is not None:
+            occupancy = self.scene.engine.occupancy()
+            people = {z.zone: z.people for z in occupancy}
+            crowded = frozenset(z.zone for z in occupancy if z.crowded)
+            lines = self.scene.engine.line_counts()
+        overlay = Overlay(frame, boxes, np.asarray(step.track_ids, dtype=np.int64), people, crowded, lines)
+        self.writer.write(image, overlay)
+
+
+def _preview(path: Path, plan: SourcePlan, scene: SceneRecorder | None) -> _Preview:
+    config = None if scene is None else scene.engine.config
+    return _Preview(PreviewWriter(path, plan.frame_rate.fps, config), scene, plan.size_wh)
 
 
 def tracker_config_with(path: Path | None) -> TrackerConfig:
@@ -534,15 +583,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             scene = open_scene_recorder(args, plan.size_wh, plan.frame_rate.fps)
         detector = make_detector(settings)
-        result = run_pipeline(
-            settings,
-            detector,
-            not args.quiet,
-            None if scene is None else scene.feed_tracker_step,
-            plan,
-        )
+        preview = None if args.render is None else _preview(args.render, plan, scene)
+        try:
+            result = run_pipeline(
+                settings,
+                detector,
+                not args.quiet,
+                None if scene is None else scene.feed_tracker_step,
+                plan,
+                None if preview is None else preview.on_frame,
+            )
+        finally:
+            if preview is not None:
+                preview.writer.close()
         if scene is not None:
             print(f"scene: {scene.close()}", file=sys.stderr, flush=True)
+        if preview is not None:
+            print(f"preview: {preview.writer.frames} frames -> {args.render}", file=sys.stderr, flush=True)
         floor_ms = measure_session_floor(detector, args.measure_floor) if args.measure_floor > 0 else None
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)

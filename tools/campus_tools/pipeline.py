@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import resource
 import sys
 import time
@@ -95,6 +96,10 @@ WARMUP_FRAMES = 10
 MIN_DECODED_FRACTION = 0.5
 #: A seqinfo frame rate this far (relative) from the container's is warned about.
 FPS_DISAGREEMENT = 0.01
+#: OpenCV's FFmpeg log level variable, and AV_LOG_QUIET: the command line keeps FFmpeg quiet unless the
+#: variable is set (decode failures are counted and reported by the tool itself).
+FFMPEG_LOG_ENV = "OPENCV_FFMPEG_LOGLEVEL"
+FFMPEG_LOG_QUIET = "-8"
 
 
 class PipelineError(TrackerError):
@@ -546,6 +551,8 @@ def tracker_config_with(path: Path | None) -> TrackerConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     args = _parser().parse_args(argv)
+    # FFmpeg's line per damaged packet would bury the count this tool reports; set the variable to see them
+    os.environ.setdefault(FFMPEG_LOG_ENV, FFMPEG_LOG_QUIET)
     try:
         tracker_cfg = tracker_config_with(args.tracker_config)
     except PipelineError as exc:

@@ -71,7 +71,9 @@ def progress_bar(what: str, total: int | None, *, enabled: bool = True) -> Itera
         TextColumn("eta"),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, console=Console(stderr=True), transient=False) as bar:
+    # stdout is left alone (a tool's results, e.g. one JSON line, go there while the bar runs on stderr)
+    console = Console(stderr=True)
+    with Progress(*columns, console=console, redirect_stdout=False, redirect_stderr=False) as bar:
         task = bar.add_task(what, total=total)
 
         def advance(n: int) -> None:

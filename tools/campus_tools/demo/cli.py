@@ -10,9 +10,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from campus_tools.cli import add_version
+from campus_tools.cli import EXIT_RUNTIME, EXIT_USAGE, add_version
 from campus_tools.demo.observer import print_summary
-from campus_tools.demo.run import DemoError, run_demo
+from campus_tools.demo.run import DemoError, DemoRuntimeError, run_demo
 
 #: Web app port of the interactive demo.
 DEFAULT_PORT = 8000
@@ -55,9 +55,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         summary = asyncio.run(run_demo(args))
+    except DemoRuntimeError as exc:
+        print(f"demo: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
     except DemoError as exc:
         print(f"demo: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
     if not args.headless:

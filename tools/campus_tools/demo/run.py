@@ -66,7 +66,11 @@ log = logging.getLogger("campus_tools.demo")
 
 
 class DemoError(Exception):
-    """The demo cannot run (missing clip, port taken, a service failed)."""
+    """The demo cannot run as asked (a missing clip): exit 2, as the tools' usage errors."""
+
+
+class DemoRuntimeError(DemoError):
+    """The demo started but could not get going (a service did not come up in time): exit 1."""
 
 
 @dataclasses.dataclass
@@ -98,6 +102,8 @@ def _bus_factory(broker: MemoryBroker | None) -> Callable[[MqttSettings, LastWil
 async def run_demo(args: argparse.Namespace) -> dict[str, Any]:
     source: Path = args.source or default_clip()
     if not source.is_file():  # noqa: ASYNC240 - once, before anything runs
+        if args.source is not None:
+            raise DemoError(f"demo clip {source} not found (--source)")
         raise DemoError(
             f"demo clip not found: looked for {default_data_dir() / 'pets09_s2l1' / 'vtest.avi'} "
             f"and {DEBIAN_CLIP}; run `make data` or pass --source"
@@ -393,7 +399,7 @@ async def _wait_configs(observer: Observer, heads: Sequence[CameraConfig]) -> No
     want = {h.camera_id: h.revision for h in heads}
     while any(observer.configs.get(c, -1) < r for c, r in want.items()):
         if time.monotonic() > deadline:
-            raise DemoError(
+            raise DemoRuntimeError(
                 f"the config service did not publish the cameras' configs within {CONFIG_WAIT_S} s"
             )
         await asyncio.sleep(0.05)
@@ -413,7 +419,9 @@ async def _wait_online(statuses: Subscription[Any], services: set[str], count: i
                     if len(online[msg.service]) >= count:
                         waiting.discard(msg.service)
     except TimeoutError as exc:
-        raise DemoError(f"{', '.join(sorted(waiting))} did not come online within {CONFIG_WAIT_S} s") from exc
+        raise DemoRuntimeError(
+            f"{', '.join(sorted(waiting))} did not come online within {CONFIG_WAIT_S} s"
+        ) from exc
 
 
 async def _drain(observer: Observer) -> None:

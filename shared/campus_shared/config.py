@@ -126,6 +126,12 @@ class TrackerSettings(_Strict):
     appearance_veto_thresh: Fraction | None = Field(
         None, description="cosine distance / 2 above: a track and a detection never match (1: off)"
     )
+    motion_compensation: bool | None = Field(
+        None, description="shift predictions by the tracks' median motion (camera motion from detections)"
+    )
+    motion_min_pairs: Annotated[float, Field(ge=1.0, le=1000.0)] | None = Field(
+        None, description="matched pairs needed before motion compensation acts"
+    )
 
     def overrides(self) -> dict[str, float | bool | str]:
         """The fields set to a value (the rest take the tracker's defaults)."""

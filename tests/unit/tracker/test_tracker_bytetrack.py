@@ -175,6 +175,41 @@ def test_warp_moves_predictions() -> None:
     assert [s.track_ids.tolist() for s in without][1:] == [[]] * 7
 
 
+def _panning_row(speed_px: float) -> list[list[tuple[list[float], float]]]:
+    """Six people standing in a row, 60 px apart; from frame 6 the camera pans at ``speed_px`` per frame."""
+    frames, offset = [], 0.0
+    for t in range(25):
+        if t >= 6:
+            offset += speed_px
+        frames.append([(box(1500 + 60 * k - offset, 300), 0.9) for k in range(6)])
+    return frames
+
+
+def _ids_per_person(steps: list[TrackerStep], people: int) -> list[set[int | None]]:
+    return [{id_of_det(s, k) for s in steps[2:]} for k in range(people)]
+
+
+def test_motion_compensation_follows_a_pan_from_the_detections_alone() -> None:
+    # a sudden 22 px/frame pan: the constant-velocity prediction lags, and without an image-based warp the
+    # tracks break; the median residual of the matched tracks recovers the pan and every person keeps one id
+    frames = _panning_row(22.0)
+    with_mc = _ids_per_person(run(frames, TrackerConfig(motion_compensation=True)), 6)
+    without = _ids_per_person(run(frames, TrackerConfig(motion_compensation=False)), 6)
+    assert all(len(ids) == 1 and None not in ids for ids in with_mc)
+    assert sum(len(ids) for ids in without) > 6
+    # a slow pan is followed either way, and the result is the same
+    slow = _panning_row(10.0)
+    assert _ids_per_person(run(slow, TrackerConfig(motion_compensation=True)), 6) == _ids_per_person(
+        run(slow), 6
+    )
+
+
+def test_motion_compensation_is_off_by_default_and_validated() -> None:
+    assert TrackerConfig().motion_compensation is False  # campus cameras are fixed (see the field's doc)
+    with pytest.raises(TrackerConfigError, match="motion_min_pairs"):
+        TrackerConfig(motion_min_pairs=0.0)
+
+
 def test_camera_allocators_are_independent() -> None:
     cfg = TrackerConfig()
     a = ByteTracker(cfg, FPS, ids=IdAllocator())

@@ -297,6 +297,8 @@ class ByteTracker:
         frame = self._frame
         status = self._tab[:, _STATUS]  # every track's status before this frame
         tab, iou_all = self._predict(boxes, warp_a)
+        if self.config.motion_compensation and tab.shape[0] and boxes.shape[0]:
+            iou_all = self._compensate_motion(tab, status, boxes, scores_a, iou_all)
         matched_det, left_hi = self._associate(status, iou_all, scores_a, emb)
 
         matched = matched_det >= 0
@@ -349,6 +351,24 @@ class ByteTracker:
             mean[...] = w_mean
             cov[...] = w_cov
         return tab, iou_xyxy(kalman.cxcywh_to_xyxy(mean), boxes, area_a=tab[:, 2] * tab[:, 3])
+
+    def _compensate_motion(
+        self, tab: FloatArray, status: FloatArray, boxes: FloatArray, scores: FloatArray, iou_all: FloatArray
+    ) -> FloatArray:
+        """Camera motion from the detections alone (``motion_compensation``): the tracks tracked last frame
+        matched to the high-score detections on IoU; when enough pairs matched, their median centre residual
+        shifts every prediction in ``tab`` (in place) -> the IoU matrix of the shifted predictions."""
+        cfg = self.config
+        rows = (status == _TRACKED).nonzero()[0]
+        hi = (scores >= cfg.track_high_thresh).nonzero()[0]
+        if rows.size < cfg.motion_min_pairs or hi.size < cfg.motion_min_pairs:
+            return iou_all
+        probe = assign(1.0 - iou_all[rows][:, hi], cfg.match_thresh)
+        if probe.rows.size < cfg.motion_min_pairs:
+            return iou_all
+        residual = kalman.xyxy_to_cxcywh(boxes[hi[probe.cols]])[:, :2] - tab[rows[probe.rows], 0:2]
+        tab[:, 0:2] += np.median(residual, axis=0)
+        return iou_xyxy(kalman.cxcywh_to_xyxy(tab[:, _MEAN]), boxes, area_a=tab[:, 2] * tab[:, 3])
 
     def _associate(
         self, status: FloatArray, iou_all: FloatArray, scores: FloatArray, emb: FloatArray | None

@@ -74,6 +74,18 @@ class TrackerConfig:
     #: PETS09 split view (OSNet x0_25) and stops two of its three crossing swaps; 1.0 turns it off. Acts only
     #: when ``update()`` gets embeddings (not on MOT17's public detections or the pipeline, which give none).
     appearance_veto_thresh: float = 0.2
+    #: Camera motion from the detections alone (no image needed), for moving cameras: each frame, the tracks
+    #: tracked in the previous frame are matched to the high-score detections on IoU, and the median of the
+    #: matched pairs' centre residuals (detection minus prediction) shifts every track's prediction before
+    #: association, recovering the common image motion a constant-velocity Kalman filter lags behind. Off by
+    #: default because campus cameras are fixed: on MOT17 train (FRCNN public detections, 30 fps, four of
+    #: seven sequences filmed moving) it raised HOTA on all 7 sequences (combined 49.6 -> 50.2, IDF1 57.6 ->
+    #: 58.4), but on the fixed PETS09 camera at 7 fps with YOLOX-Nano boxes the median of a few noisy
+    #: residuals is noise and it cost 1.7 HOTA and 3.2 IDF1 (docs/BENCHMARKS.md). Turn it on for a camera
+    #: that pans, is handheld or rides a vehicle.
+    motion_compensation: bool = False
+    #: Motion compensation acts only when at least this many pairs matched (fewer: no shift that frame).
+    motion_min_pairs: float = 3.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -98,6 +110,8 @@ class TrackerConfig:
         for name in ("track_buffer_s", "min_box_area", "std_weight_position", "std_weight_velocity"):
             if getattr(self, name) < 0.0:
                 raise TrackerConfigError(f"{name}: must be >= 0, got {getattr(self, name)!r}")
+        if self.motion_min_pairs < 1.0:
+            raise TrackerConfigError(f"motion_min_pairs: must be >= 1, got {self.motion_min_pairs!r}")
         if self.aspect_ratio_thresh <= 0.0:
             raise TrackerConfigError(f"aspect_ratio_thresh: must be > 0, got {self.aspect_ratio_thresh!r}")
         if not 0.0 <= self.appearance_weight <= 1.0:

@@ -35,7 +35,9 @@ sys.path[:0] = [str(ROOT / "shared"), str(ROOT / "services" / "tracker"), str(RO
 
 from campus_shared.paths import default_data_dir, default_models_dir  # noqa: E402
 from campus_tools.evaluate import evaluate_one  # noqa: E402
-from campus_tools.pipeline import PIPELINE_INPUT_HW, PIPELINE_TRACKER_OVERRIDES  # noqa: E402
+from campus_tools.pipeline import DEFAULT_CAMERA  # noqa: E402
+
+DEFAULT_HW = DEFAULT_CAMERA.detector.input_size_hw
 
 OUT_MD = ROOT / "docs" / "benchmarks" / "30_pets09.md"
 EDGE_ARGS = ["--resize", "640x360", "--input-size", "384x640", "--threads", "2"]
@@ -54,7 +56,7 @@ class Variant:
 
 
 def _variants() -> list[Variant]:
-    default_hw = f"{PIPELINE_INPUT_HW[0]}x{PIPELINE_INPUT_HW[1]}"
+    default_hw = f"{DEFAULT_HW[0]}x{DEFAULT_HW[1]}"
     return [
         Variant("ours, default", True, ()),
         Variant(f"plain, {default_hw}", False, ("--input-size", default_hw)),
@@ -64,11 +66,11 @@ def _variants() -> list[Variant]:
 
 
 def _ablations(tracker_json: Path) -> list[Variant]:
-    """Scored once, not timed: ours with the tracker's own ``min_box_area`` (10 px^2) instead of 1000."""
+    """Scored once, not timed: ours without the tracker's size filter (``min_box_frac`` 0)."""
     extra = ("--tracker-config", str(tracker_json))
     return [
-        Variant("ours, default, min_box_area 10", True, extra, timed=False),
-        Variant("ours, edge, min_box_area 10", True, (*EDGE_ARGS, *extra), timed=False),
+        Variant("ours, default, min_box_frac 0", True, extra, timed=False),
+        Variant("ours, edge, min_box_frac 0", True, (*EDGE_ARGS, *extra), timed=False),
     ]
 
 
@@ -131,8 +133,8 @@ def main() -> int:
     scores: dict[str, Any] = {}
     commands: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="bench30-") as tmp:
-        tracker_json = Path(tmp) / "min_box_area_10.json"
-        tracker_json.write_text(json.dumps({"min_box_area": 10.0}), encoding="utf-8")
+        tracker_json = Path(tmp) / "min_box_frac_0.json"
+        tracker_json.write_text(json.dumps({"min_box_frac": 0.0}), encoding="utf-8")
         ablations = _ablations(tracker_json)
         for v in ablations:
             samples[v.label] = []
@@ -175,9 +177,10 @@ def main() -> int:
         f"(each variant {args.runs} times as its own process, interleaved; medians below)",
         "- data: PETS09-S2L1 `vtest.avi`, 795 frames 768x576, tracker at seqinfo's 7 fps; scored with "
         "`campus_tools.evaluate` (TrackEval, MOT15 rules: gt conf 1, IoU 0.5)",
-        "- ours: `campus_tools.pipeline` defaults: YOLOX-Nano "
-        f"{PIPELINE_INPUT_HW[0]}x{PIPELINE_INPUT_HW[1]}, tracker overrides "
-        f"`{json.dumps(PIPELINE_TRACKER_OVERRIDES)}` (tuned on this clip: not held-out numbers);",
+        "- ours: `campus_tools.pipeline` with no flags, i.e. a default `CameraConfig` (the services' "
+        f"defaults): YOLOX-Nano {DEFAULT_HW[0]}x{DEFAULT_HW[1]}, score {DEFAULT_CAMERA.detector.conf_thres}, "
+        f"NMS {DEFAULT_CAMERA.detector.iou_thres}, the tracker's defaults (how they were chosen, and the "
+        "held-out numbers: docs/BENCHMARKS.md, section 25);",
         "  plain: `bench/ref_pets09_plain.py` (onnxruntime + `trackers` 2.6.1 ByteTrack defaults, "
         f"score {PLAIN_CONF})",
         "- floor: median of 100 bare `session.run` calls at the same input, in the same process after its "
@@ -262,9 +265,9 @@ def main() -> int:
         "(same load as the frames; target <= 1.3)",
         "- per-run samples (FPS): " + "; ".join(f"{lb}: {_fps_list(samples[lb])}" for lb in labels),
         "",
-        "`min_box_area` 1000 px^2 (pipeline default) drops boxes of the far-away people outside PETS09's "
-        "annotated area (gt conf 0; MOT15 scoring counts them as false positives); the `min_box_area 10` "
-        'rows show the scores without it (`TRACKER.json` = `{"min_box_area": 10.0}`).',
+        "The `min_box_frac 0` rows show the scores without the tracker's size filter "
+        '(`TRACKER.json` = `{"min_box_frac": 0.0}`): the smallest boxes are the far-away people outside '
+        "PETS09's annotated area (gt conf 0), which MOT15 scoring counts as false positives.",
         "",
         "Commands:",
         "",

@@ -56,8 +56,8 @@ class DetectorSettings(_Strict):
     input_size_hw: tuple[int, int] = Field(
         (576, 768), description="network input height, width in pixels; multiples of 32 (seed: img_size)"
     )
-    conf_thres: float = Field(0.4, ge=0.0, le=1.0, description="minimum detection score (seed: conf_thres)")
-    iou_thres: float = Field(0.45, ge=0.0, le=1.0, description="NMS IoU (seed: iou_thres)")
+    conf_thres: float = Field(0.2, ge=0.0, le=1.0, description="minimum detection score (seed: conf_thres)")
+    iou_thres: float = Field(0.55, ge=0.0, le=1.0, description="NMS IoU (seed: iou_thres)")
     classes: tuple[int, ...] = Field(SEED_CLASSES, description="COCO class ids to keep (seed: classes)")
     cmc_method: Literal["none", "sparse_flow"] = Field(
         "none",
@@ -106,13 +106,16 @@ class TrackerSettings(_Strict):
     aspect_ratio_thresh: Annotated[float, Field(gt=0.0)] | None = Field(
         None, description="w/h above: not a person"
     )
-    min_box_area: NonNegative | None = Field(
-        None, description="boxes smaller than this (pixels^2) are dropped"
+    min_box_frac: Fraction | None = Field(
+        None, description="person boxes smaller than this fraction of the frame's area are dropped"
     )
     fuse_score: bool | None = Field(None, description="multiply IoU by the detection score")
     nsa_kalman: bool | None = Field(None, description="confidence-scaled Kalman measurement noise")
     std_weight_position: NonNegative | None = Field(None, description="Kalman position noise per frame")
     std_weight_velocity: NonNegative | None = Field(None, description="Kalman velocity noise per frame")
+    kalman_fps_scaling: Annotated[float, Field(ge=0.0, le=2.0)] | None = Field(
+        None, description="Kalman noise scales with (30 / fps) to this power (0: per frame at any rate)"
+    )
     output_box: Literal["detection", "kalman"] | None = Field(None, description="box a matched track reports")
     duplicate_iou_thresh: Annotated[float, Field(gt=0.0, le=1.0)] | None = Field(
         None, description="tracked/lost pairs above this IoU are duplicates"

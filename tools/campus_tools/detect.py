@@ -23,12 +23,13 @@ from campus_detector.core.detections import Detections
 from campus_detector.core.errors import DetectorError
 from campus_detector.core.filters import PERSON_CLASS_ID
 from campus_detector.core.picodet import PICODET_INPUT_HW
+from campus_shared.config import DetectorSettings
 from campus_shared.paths import default_models_dir
 
-#: Default input (height, width) of the offline tools: PETS09's native 576x768 (scale 1, no resampling).
-OFFLINE_INPUT_HW: tuple[int, int] = (576, 768)
-#: Default score threshold of the offline tools: low, so ByteTrack's second stage gets the weak boxes.
-OFFLINE_SCORE_THRESHOLD = 0.1
+#: Default input (height, width) and score threshold of the offline tools: a default camera's (one source of
+#: defaults: ``campus_shared.config.DetectorSettings``).
+OFFLINE_INPUT_HW: tuple[int, int] = DetectorSettings().input_size_hw
+OFFLINE_SCORE_THRESHOLD: float = DetectorSettings().conf_thres
 #: Progress is printed every this many frames.
 PROGRESS_EVERY_FRAMES = 100
 

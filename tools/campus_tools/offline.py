@@ -60,6 +60,7 @@ class SequenceResult:
 def iter_sequence(dets: MotDetections, info: SeqInfo, config: TrackerConfig) -> Iterator[FrameStep]:
     """Feed every frame 1..seqLength (frames without detections too) to a fresh tracker, yield each step."""
     tracker = ByteTracker(config, info.frame_rate_hz, ids=IdAllocator())
+    frame_wh = (info.im_width, info.im_height) if info.im_width and info.im_height else None
     xywh = dets.boxes_xywh
     xyxy = np.concatenate([xywh[:, :2], xywh[:, :2] + xywh[:, 2:4]], axis=1)
     scores = dets.scores
@@ -71,7 +72,7 @@ def iter_sequence(dets: MotDetections, info: SeqInfo, config: TrackerConfig) -> 
         b = starts[frame + 1] if frame + 1 < n_starts else a
         boxes = xyxy[a:b]
         sc = scores[a:b]
-        yield FrameStep(frame, tracker.update(boxes, sc), boxes, sc)
+        yield FrameStep(frame, tracker.update(boxes, sc, frame_wh=frame_wh), boxes, sc)
 
 
 def track_sequence(
@@ -155,7 +156,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--config",
         type=Path,
-        help=f"JSON object of tracker settings; fields: {', '.join(TrackerConfig.field_names())}",
+        help="JSON object of tracker settings on top of the defaults (or of --scene's tracker section); "
+        f"fields: {', '.join(TrackerConfig.field_names())}",
     )
     add_scene_args(p)
     return p
@@ -167,7 +169,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     check_single_or_split(parser, args, ("det", "seqinfo", "out"), ("mot_dir", "out_dir"))
     try:
-        config = load_config(args.config)
+        base = None
+        if args.scene is not None:  # the scene's camera config: its tracker section is what that camera runs
+            from campus_tools.scene import load_scene
+
+            base = load_scene(args.scene).tracker.overrides()
+        config = load_config(args.config, base)
         if args.mot_dir is not None:
             out_dir = Path(str(args.out_dir))
             jobs = [

@@ -32,7 +32,9 @@ from campus_detector.core.errors import DetectorError
 from campus_detector.core.filters import PERSON_CLASS_ID
 from campus_detector.core.picodet import PICODET_INPUT_HW
 from campus_detector.core.warp import CameraMotionEstimator
+from campus_shared.config import CameraConfig
 from campus_tracker.core import ByteTracker, IdAllocator, TrackerConfig, TrackerStep
+from campus_tracker.core.camera import tracker_config_from
 from campus_tracker.core.errors import TrackerError
 
 from campus_tools.detect import parse_hw, parse_wh, resolve_model
@@ -40,42 +42,11 @@ from campus_tools.motio import read_seqinfo, write_results
 from campus_tools.offline import load_config
 from campus_tools.scene_args import add_scene_args
 
-#: Default model input (height, width): PETS09's native 576x768, so the frame is not resampled.
-PIPELINE_INPUT_HW: tuple[int, int] = (576, 768)
-#: Default detector score threshold: low, so the tracker's second (low-score) stage has boxes to use.
-PIPELINE_SCORE_THRESHOLD = 0.1
-#: Detector NMS IoU of the pipeline (the model card says 0.45): 0.55 keeps more of two people crossing.
-PIPELINE_NMS_IOU = 0.55
-#: The pipeline's overrides of the tracker defaults (those were tuned on MOT17's FRCNN detections, whose
-#: scores sit higher than YOLOX-Nano's and whose sequences run at 14-30 fps). Tuned on PETS09-S2L1 itself
-#: (the only clip with frames and gt here), so its PETS09 scores are not held-out numbers:
-#: - ``new_track_thresh`` 0.7: YOLOX-Nano gives persistent 0.6-0.7 boxes on clutter; only confident boxes
-#:   start tracks;
-#: - ``std_weight_velocity`` doubled (1/80): at 7 fps a walker's velocity changes more per frame than at 30;
-#: - ``match_thresh`` 0.9: at 7 fps the predicted and detected boxes of a walker overlap less;
-#: - ``track_buffer_s`` 5 s: people stay hidden behind the lamp post or each other for seconds;
-#: - ``min_box_area`` 1000 px^2 (about 20x50 px in the original frame): a scene setting, not a tracker one.
-#:   Smaller boxes are the far-away people on the path at the top of PETS09's view, outside its annotated
-#:   area (gt rows with conf 0, which MOT15 scoring counts as false positives when tracked). On a campus
-#:   camera the same thing is a remove area or this field in its config.
-#: The other association fields are pinned to the values the tuning ran with, so a change of the tracker's
-#: own defaults does not silently move the pipeline's scores.
-PIPELINE_TRACKER_OVERRIDES: dict[str, float | bool | str] = {
-    "track_high_thresh": 0.5,
-    "track_low_thresh": 0.1,
-    "new_track_thresh": 0.7,
-    "match_thresh": 0.9,
-    "low_match_thresh": 0.5,
-    "unconfirmed_match_thresh": 0.7,
-    "track_buffer_s": 5.0,
-    "aspect_ratio_thresh": 1.6,
-    "min_box_area": 1000.0,
-    "fuse_score": True,
-    "nsa_kalman": False,
-    "std_weight_position": 0.05,
-    "std_weight_velocity": 0.0125,
-    "output_box": "kalman",
-}
+#: The camera every run uses unless ``--scene`` names another: a default ``CameraConfig``, so the pipeline
+#: runs exactly what a deployed camera with a default config runs (one source of defaults; no preset of its
+#: own). Its detector and tracker sections are the services' defaults (docs/CONFIG.md says how they were
+#: chosen and docs/BENCHMARKS.md what they score, held out).
+DEFAULT_CAMERA = CameraConfig(camera_id="offline", name="offline pipeline")
 #: Frames left out of the steady per-frame time (session warm-up, first allocations).
 WARMUP_FRAMES = 10
 #: Progress is printed every this many frames.
@@ -86,9 +57,9 @@ class PipelineError(TrackerError):
     """The pipeline cannot run (a bad source, model or setting); the message says which."""
 
 
-def pipeline_tracker_config() -> TrackerConfig:
-    """The tracker settings the pipeline uses by default."""
-    return TrackerConfig.from_mapping(PIPELINE_TRACKER_OVERRIDES)
+def camera_tracker_config(camera: CameraConfig = DEFAULT_CAMERA) -> TrackerConfig:
+    """The tracker settings a camera with this config runs (its overrides on the tracker's defaults)."""
+    return tracker_config_from(camera.tracker)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,14 +71,14 @@ class PipelineSettings:
         seqinfo: the sequence's ``seqinfo.ini`` (frame rate for the tracker; fps for an image folder).
         out: MOTChallenge result file to write.
         model_path: detector model file.
-        input_hw: model input height and width.
-        score_threshold: detector score threshold.
-        nms_iou: detector NMS IoU (``None``: the model card's).
+        input_hw: model input height and width (default: a default camera's).
+        score_threshold: detector score threshold (default: a default camera's).
+        nms_iou: detector NMS IoU (default: a default camera's; ``None``: the model card's).
         threads: onnxruntime intra-op threads.
         allow_spinning: let onnxruntime's threads busy-wait between operators (its default).
         resize_wh: scale frames to this width and height before detection (``None``: as stored).
         max_frames: stop after this many frames (``None``: the whole source).
-        tracker: tracker settings.
+        tracker: tracker settings (default: a default camera's).
         warp: estimate camera motion and give it to the tracker (off: PETS09's camera is fixed).
     """
 
@@ -115,14 +86,14 @@ class PipelineSettings:
     seqinfo: Path
     out: Path
     model_path: Path
-    input_hw: tuple[int, int] = PIPELINE_INPUT_HW
-    score_threshold: float = PIPELINE_SCORE_THRESHOLD
-    nms_iou: float | None = PIPELINE_NMS_IOU
+    input_hw: tuple[int, int] = DEFAULT_CAMERA.detector.input_size_hw
+    score_threshold: float = DEFAULT_CAMERA.detector.conf_thres
+    nms_iou: float | None = DEFAULT_CAMERA.detector.iou_thres
     threads: int = 2
     allow_spinning: bool = True
     resize_wh: tuple[int, int] | None = None
     max_frames: int | None = None
-    tracker: TrackerConfig = dataclasses.field(default_factory=pipeline_tracker_config)
+    tracker: TrackerConfig = dataclasses.field(default_factory=camera_tracker_config)
     warp: bool = False
 
 
@@ -260,7 +231,7 @@ def run_pipeline(
                 warp = None
                 if motion is not None:
                     warp = warp_to_original(motion.update(image).matrix, (ih, iw), (oh, ow))
-                step = tracker.update(boxes, dets.scores, warp=warp)
+                step = tracker.update(boxes, dets.scores, warp=warp, frame_wh=(ow, oh))
                 if on_step is not None:
                     on_step(frame.index + 1, step, dets.class_ids)
                 count += 1
@@ -337,17 +308,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
     p.add_argument("--model", default=None, help="model file name in the models folder, or a path")
     p.add_argument("--models-dir", type=Path, default=None, help="models folder (default ../shared/models)")
+    default_hw = DEFAULT_CAMERA.detector.input_size_hw
     p.add_argument(
         "--input-size",
         type=parse_hw,
-        default=PIPELINE_INPUT_HW,
-        help=f"model input HxW (default {PIPELINE_INPUT_HW[0]}x{PIPELINE_INPUT_HW[1]})",
+        default=None,
+        help=f"model input HxW (default: the camera config's; a default camera's is {default_hw[0]}x"
+        f"{default_hw[1]})",
     )
     p.add_argument(
         "--conf",
         type=float,
-        default=PIPELINE_SCORE_THRESHOLD,
-        help="detector score threshold (default %(default)s)",
+        default=None,
+        help="detector score threshold (default: the camera config's; a default camera's is "
+        f"{DEFAULT_CAMERA.detector.conf_thres})",
     )
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads (default 2)")
     p.add_argument(
@@ -359,7 +333,7 @@ def _parser() -> argparse.ArgumentParser:
         "--tracker-config",
         type=Path,
         default=None,
-        help="JSON object of TrackerConfig fields applied on top of the pipeline's tracker settings",
+        help="JSON object of TrackerConfig fields applied on top of the camera config's tracker settings",
     )
     p.add_argument("--warp", action="store_true", help="estimate camera motion and pass it to the tracker")
     p.add_argument(
@@ -375,29 +349,41 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def tracker_config_with(path: Path | None) -> TrackerConfig:
-    """The pipeline's tracker settings, with the fields of a JSON file (if given) on top."""
+def tracker_config_with(path: Path | None, camera: CameraConfig = DEFAULT_CAMERA) -> TrackerConfig:
+    """The camera's tracker settings, with the fields of a JSON file (if given) on top."""
     try:
-        return load_config(path, PIPELINE_TRACKER_OVERRIDES)
+        return load_config(path, camera.tracker.overrides())
     except TrackerError as exc:
         raise PipelineError(str(exc)) from exc
+
+
+def camera_for(scene: Path | None) -> CameraConfig:
+    """The ``--scene`` file's camera config, or a default camera's."""
+    if scene is None:
+        return DEFAULT_CAMERA
+    from campus_tools.scene import load_scene
+
+    return load_scene(scene)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
-        tracker_cfg = tracker_config_with(args.tracker_config)
-    except PipelineError as exc:
+        camera = camera_for(args.scene)
+        tracker_cfg = tracker_config_with(args.tracker_config, camera)
+    except TrackerError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    det = camera.detector
     settings = PipelineSettings(
         source=args.source,
         seqinfo=args.seqinfo,
         out=args.out,
-        model_path=resolve_model(args.model, args.models_dir),
-        input_hw=args.input_size,
-        score_threshold=args.conf,
+        model_path=resolve_model(args.model or det.model, args.models_dir),
+        input_hw=args.input_size or det.input_size_hw,
+        score_threshold=det.conf_thres if args.conf is None else args.conf,
+        nms_iou=det.iou_thres,
         threads=args.threads,
         allow_spinning=not args.no_spinning,
         resize_wh=args.resize,

@@ -177,7 +177,10 @@ async def test_tracker_applies_newer_config_and_keeps_last_good(
 
     await observer.publish(topics.config("cam1"), config_message(3))
     await wait_status(status, lambda m: m.config_revisions.get("cam1") == 3)
-    bad = encode(config_message(4)).replace(b'"conf_thres":0.4', b'"conf_thres":4.0')
+    good = encode(config_message(4))
+    shown = f'"conf_thres":{CameraConfig(camera_id="cam1", name="Gate").detector.conf_thres}'.encode()
+    bad = good.replace(shown, b'"conf_thres":4.0')
+    assert bad != good
     await observer.publish_raw(topics.config("cam1").name, bad, qos=1, retain=True)
     refused = await wait_status(status, lambda m: "cam1" in m.config_errors)
     assert refused.config_revisions["cam1"] == 3

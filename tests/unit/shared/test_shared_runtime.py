@@ -62,7 +62,10 @@ def test_config_follower_applies_only_newer_and_keeps_last_good() -> None:
     assert f.offer(_msg(2)).action == "ignore"
     assert f.offer(_msg(1)).action == "ignore"
     assert f.revision == 2
-    bad = encode(_msg(5)).replace(b'"conf_thres":0.4', b'"conf_thres":7')
+    good = encode(_msg(5))
+    shown = f'"conf_thres":{CameraConfig(camera_id="cam1", name="n").detector.conf_thres}'.encode()
+    bad = good.replace(shown, b'"conf_thres":7')
+    assert bad != good
     decision = f.offer_invalid(bad, MessageError("t", "invalid at config.detector.conf_thres"))
     assert decision.action == "reject"
     assert decision.revision == 5

@@ -62,8 +62,8 @@ def test_pipeline_cli_json_and_tracker_config(
     tmp_path: Path, models_dir: Path, pets09_dir: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     cfg = tmp_path / "tracker.json"
-    cfg.write_text(json.dumps({"min_box_area": 10.0}), encoding="utf-8")
-    assert tracker_config_with(cfg).min_box_area == 10.0
+    cfg.write_text(json.dumps({"min_box_frac": 0.001}), encoding="utf-8")
+    assert tracker_config_with(cfg).min_box_frac == 0.001
     code = main(
         [
             "--source", str(pets09_dir / "vtest.avi"), "--seqinfo", str(pets09_dir / "seqinfo.ini"),
@@ -116,3 +116,39 @@ def test_warp_to_original_maps_points_consistently() -> None:
     moved_small = small[:, :2] @ p_small + small[:, 2]
     moved_orig = orig[:, :2] @ (p_small * s) + orig[:, 2]
     np.testing.assert_allclose(moved_orig, moved_small * s)
+
+
+def test_the_pipeline_runs_what_a_default_camera_runs(tmp_path: Path) -> None:
+    # one source of defaults: no preset of the pipeline's own
+    from campus_detector.app import detector_config_for
+    from campus_shared.config import CameraConfig
+    from campus_tools.detect import OFFLINE_SCORE_THRESHOLD
+    from campus_tools.pipeline import camera_for
+    from campus_tracker.core.camera import tracker_config_from
+
+    camera = CameraConfig(camera_id="cam1", name="any")
+    settings = PipelineSettings(Path("v.avi"), Path("s.ini"), Path("o.txt"), Path("m.onnx"))
+    deployed = detector_config_for(camera)
+    assert (settings.input_hw, settings.score_threshold, settings.nms_iou) == (
+        deployed.input_hw,
+        deployed.score_threshold,
+        deployed.nms_iou,
+    )
+    assert settings.tracker == tracker_config_from(camera.tracker)
+    assert deployed.score_threshold == OFFLINE_SCORE_THRESHOLD
+    # --scene: that camera's detector and tracker sections
+    scene = tmp_path / "scene.json"
+    scene.write_text(
+        json.dumps(
+            {
+                "camera_id": "cam2",
+                "name": "other",
+                "detector": {"conf_thres": 0.33},
+                "tracker": {"track_buffer_s": 4.0},
+            }
+        ),
+        encoding="utf-8",
+    )
+    other = camera_for(scene)
+    assert other.detector.conf_thres == 0.33
+    assert tracker_config_with(None, other).track_buffer_s == 4.0

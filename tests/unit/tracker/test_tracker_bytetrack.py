@@ -28,13 +28,16 @@ def run(
     frames: list[list[tuple[list[float], float]]],
     config: TrackerConfig | None = None,
     warps: list[FloatArray | None] | None = None,
+    frame_wh: tuple[int, int] | None = (1920, 1080),
 ) -> list[TrackerStep]:
     tracker = ByteTracker(config or TrackerConfig(), FPS)
     steps = []
     for k, dets in enumerate(frames):
         boxes = np.array([d[0] for d in dets], dtype=np.float64).reshape(-1, 4)
         scores = np.array([d[1] for d in dets], dtype=np.float64)
-        steps.append(tracker.update(boxes, scores, warp=None if warps is None else warps[k]))
+        steps.append(
+            tracker.update(boxes, scores, warp=None if warps is None else warps[k], frame_wh=frame_wh)
+        )
     return steps
 
 
@@ -190,9 +193,9 @@ def _ids_per_person(steps: list[TrackerStep], people: int) -> list[set[int | Non
 
 
 def test_motion_compensation_follows_a_pan_from_the_detections_alone() -> None:
-    # a sudden 22 px/frame pan: the constant-velocity prediction lags, and without an image-based warp the
+    # a sudden 30 px/frame pan: the constant-velocity prediction lags, and without an image-based warp the
     # tracks break; the median residual of the matched tracks recovers the pan and every person keeps one id
-    frames = _panning_row(22.0)
+    frames = _panning_row(30.0)
     with_mc = _ids_per_person(run(frames, TrackerConfig(motion_compensation=True)), 6)
     without = _ids_per_person(run(frames, TrackerConfig(motion_compensation=False)), 6)
     assert all(len(ids) == 1 and None not in ids for ids in with_mc)
@@ -204,8 +207,8 @@ def test_motion_compensation_follows_a_pan_from_the_detections_alone() -> None:
     )
 
 
-def test_motion_compensation_is_off_by_default_and_validated() -> None:
-    assert TrackerConfig().motion_compensation is False  # campus cameras are fixed (see the field's doc)
+def test_motion_compensation_is_on_by_default_and_validated() -> None:
+    assert TrackerConfig().motion_compensation is True  # chosen by the held-out protocol (field doc)
     with pytest.raises(TrackerConfigError, match="motion_min_pairs"):
         TrackerConfig(motion_min_pairs=0.0)
 
@@ -242,8 +245,21 @@ def test_output_box_choices() -> None:
 
 
 def test_shape_filters_hide_wide_and_tiny_boxes() -> None:
-    steps = run([[(box(100, 200, w=300, h=100), 0.9), (box(400, 200, w=2, h=3), 0.9)]] * 3)
+    frames = [[(box(100, 200, w=300, h=100), 0.9), (box(400, 200, w=2, h=3), 0.9)]] * 3
+    steps = run(frames, TrackerConfig(min_box_frac=0.0005))
     assert all(len(s) == 0 for s in steps)
+
+
+def test_min_box_frac_is_relative_to_the_frame() -> None:
+    # a 20x50 px person: 0.0005 of a 1920x1080 frame is 1037 px^2 (dropped); of a 640x480 frame, 154 px^2
+    frames = [[(box(300, 200, w=20, h=50), 0.9)]] * 3
+    cfg = TrackerConfig(min_box_frac=0.0005)
+    assert all(len(s) == 0 for s in run(frames, cfg, frame_wh=(1920, 1080)))
+    assert all(s.track_ids.tolist() == [1] for s in run(frames, cfg, frame_wh=(640, 480)))
+    # without the frame size no box is dropped for its size
+    assert all(len(s) == 1 for s in run(frames, cfg, frame_wh=None))
+    with pytest.raises(TrackerConfigError, match="min_box_frac"):
+        TrackerConfig(min_box_frac=1.5)
 
 
 def test_tracks_view_matches_arrays() -> None:
@@ -325,7 +341,7 @@ def test_bad_inputs_raise(
 ) -> None:
     tracker = ByteTracker(TrackerConfig(), FPS)
     with pytest.raises(TrackerInputError, match=message):
-        tracker.update(boxes, scores, **kwargs)
+        tracker.update(boxes, scores, warp=kwargs.get("warp"), embeddings=kwargs.get("embeddings"))
 
 
 def test_empty_frames_are_fine() -> None:
@@ -359,6 +375,23 @@ def test_config_field_names_are_stable() -> None:
         "unconfirmed_match_thresh",
         "track_buffer_s",
     )
-    assert {"aspect_ratio_thresh", "min_box_area", "fuse_score", "appearance_weight", "ema_alpha"} <= set(
+    assert {"aspect_ratio_thresh", "min_box_frac", "fuse_score", "appearance_weight", "ema_alpha"} <= set(
         TrackerConfig.field_names()
     )
+
+
+def test_kalman_noise_scales_with_the_time_between_frames() -> None:
+    base = TrackerConfig(kalman_fps_scaling=0.0)
+    assert base.kalman_std_weights(7.5) == (base.std_weight_position, base.std_weight_velocity)
+    linear = TrackerConfig(kalman_fps_scaling=1.0)
+    assert linear.kalman_std_weights(30.0) == pytest.approx(
+        (linear.std_weight_position, linear.std_weight_velocity)
+    )
+    assert linear.kalman_std_weights(7.5) == pytest.approx(
+        (4 * linear.std_weight_position, 4 * linear.std_weight_velocity)
+    )
+    assert TrackerConfig(kalman_fps_scaling=0.5).kalman_std_weights(7.5)[1] == pytest.approx(
+        2 * linear.std_weight_velocity
+    )
+    with pytest.raises(TrackerConfigError, match="kalman_fps_scaling"):
+        TrackerConfig(kalman_fps_scaling=-1.0)

@@ -14,12 +14,9 @@ from campus_shared.config import (
     LineRef,
     PointPair,
     ReidSettings,
-    TrackerSettings,
     Zone,
 )
 from campus_shared.paths import default_data_dir
-
-from campus_tools.pipeline import PIPELINE_SCORE_THRESHOLD, PIPELINE_TRACKER_OVERRIDES
 
 #: Where Debian's opencv-doc package puts the same clip.
 DEBIAN_CLIP = Path("/usr/share/doc/opencv-doc/examples/data/vtest.avi")
@@ -123,10 +120,8 @@ def camera_configs(source: Path, gt: Path | None) -> list[CameraConfig]:
                 source=str(source),
                 frame_size_px=(cols[1] - cols[0], PETS09_SIZE_PX[1]),
                 snapshot_allowed=True,
-                detector=DetectorSettings(
-                    input_size_hw=(PETS09_SIZE_PX[1], cols[1] - cols[0]), conf_thres=PIPELINE_SCORE_THRESHOLD
-                ),
-                tracker=TrackerSettings(**PIPELINE_TRACKER_OVERRIDES),  # tuned on PETS09 (pipeline)
+                # the services' defaults (no demo preset), at the view's own input size
+                detector=DetectorSettings(input_size_hw=(PETS09_SIZE_PX[1], cols[1] - cols[0])),
                 reid=ReidSettings(max_travel_s=30.0),
                 zones=(zone,),
                 lines=(line,),

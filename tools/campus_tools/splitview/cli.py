@@ -51,10 +51,11 @@ def build_parser() -> argparse.ArgumentParser:
         f"(1.0 = off; default {SPLIT_APPEARANCE_VETO})",
     )
     p.add_argument(
-        "--min-box-area",
+        "--min-box-frac",
         type=float,
         default=None,
-        help="tracker min_box_area in px^2 (default: the pipeline's, tuned for the full frame)",
+        help="tracker min_box_frac: boxes below this fraction of the view's area are dropped (default: the "
+        "camera config's)",
     )
     p.add_argument(
         "--entry-retries",

@@ -32,7 +32,7 @@ async def run(args: argparse.Namespace) -> SplitReport:
     height = int(source.original_hw[0]) if hasattr(source, "original_hw") else info.im_height
     height = info.im_height or height
     aw = args.appearance_weight
-    rt, mba, veto = args.entry_retries, args.min_box_area, args.appearance_veto
+    rt, mba, veto = args.entry_retries, args.min_box_frac, args.appearance_veto
     west = build_camera("west", "east", args.west_cols, height, True, fps, models, aw, rt, mba, veto)
     east = build_camera("east", "west", args.east_cols, height, False, fps, models, aw, rt, mba, veto)
     embedder = Embedder(models / west.config.detector.embedding_model)

@@ -33,7 +33,7 @@ def step_camera(
     chosen = cam.budget.select(frame_index, boxes / scale)
     emb = _embeddings(cam, frame_index, crop, boxes, chosen, embedder, cache)
     use_emb = cam.tracker.config.uses_embeddings
-    step = cam.tracker.update(boxes, det_scores, embeddings=emb if use_emb else None)
+    step = cam.tracker.update(boxes, det_scores, embeddings=emb if use_emb else None, frame_wh=(w, h))
     has_emb = np.isin(step.det_indices, chosen)
     cam.appearance.update(t_s, [int(i) for i in step.track_ids[has_emb]], emb[step.det_indices[has_emb]])
     crossings = _handoff_crossings(cam, frame_index, t_s, step, h)

@@ -18,7 +18,7 @@ from campus_tracker.core.config import TrackerConfig
 from campus_tracker.core.handoff import DEFAULT_ENTRY_RETRIES, GlobalIds, HandoffPlanner
 from campus_tracker.core.scene.engine import SceneEngine
 
-from campus_tools.pipeline import PIPELINE_SCORE_THRESHOLD, pipeline_tracker_config
+from campus_tools.pipeline import camera_tracker_config
 
 #: Handoff line position: this fraction of the view's width in from its inner edge.
 LINE_INSET_NORM = 0.2
@@ -116,15 +116,19 @@ def _round_up(v: int, m: int) -> int:
 
 
 def _tracker_config(
-    appearance_weight: float, min_box_area: float | None, appearance_veto: float = SPLIT_APPEARANCE_VETO
+    camera: CameraConfig,
+    appearance_weight: float,
+    min_box_frac: float | None,
+    appearance_veto: float = SPLIT_APPEARANCE_VETO,
 ) -> TrackerConfig:
-    """The pipeline's tracker settings (its ``min_box_area`` too: the views are crops at the full frame's
-    scale, so the far-away people it drops are the same size here; lower values measured slightly worse)
-    with the appearance weight and veto given."""
+    """The view camera's tracker settings (a default camera's: the services' defaults) with the appearance
+    weight and veto given, and ``min_box_frac`` if given."""
     cfg = replace(
-        pipeline_tracker_config(), appearance_weight=appearance_weight, appearance_veto_thresh=appearance_veto
+        camera_tracker_config(camera),
+        appearance_weight=appearance_weight,
+        appearance_veto_thresh=appearance_veto,
     )
-    return cfg if min_box_area is None else replace(cfg, min_box_area=min_box_area)
+    return cfg if min_box_frac is None else replace(cfg, min_box_frac=min_box_frac)
 
 
 def build_camera(
@@ -137,16 +141,17 @@ def build_camera(
     models: Path,
     appearance_weight: float = 0.0,
     entry_retries: int = DEFAULT_ENTRY_RETRIES,
-    min_box_area: float | None = None,
+    min_box_frac: float | None = None,
     appearance_veto: float = SPLIT_APPEARANCE_VETO,
 ) -> ViewCamera:
     """Stages of one virtual camera (``appearance_weight`` > 0 turns on the tracker's appearance cost;
-    ``min_box_area`` in px^2 overrides the pipeline's)."""
+    ``min_box_frac`` overrides the camera config's)."""
     cfg = camera_config(camera_id, other_id, cols, height, inner_right)
     det_cfg = DetectorConfig(
         model_kind="yolox",
         input_hw=(_round_up(height, INPUT_MULTIPLE), _round_up(cols.width, INPUT_MULTIPLE)),
-        score_threshold=PIPELINE_SCORE_THRESHOLD,
+        score_threshold=cfg.detector.conf_thres,
+        nms_iou=cfg.detector.iou_thres,
         class_ids=(PERSON_CLASS_ID,),
     )
     detector = Detector(models / cfg.detector.model, det_cfg, intra_op_threads=2)
@@ -156,7 +161,7 @@ def build_camera(
         cols=cols,
         detector=detector,
         tracker=ByteTracker(
-            _tracker_config(appearance_weight, min_box_area, appearance_veto), fps, ids=IdAllocator()
+            _tracker_config(cfg, appearance_weight, min_box_frac, appearance_veto), fps, ids=IdAllocator()
         ),
         scene=SceneEngine(cfg, (cols.width, height), fps),
         budget=EmbedBudget(SPLIT_BUDGET, lines),

@@ -16,7 +16,7 @@ DEFAULT_MODEL_FILE = "yolox_nano_dynamic_hw.onnx"
 DEFAULT_INPUT_HW: tuple[int, int] = (384, 640)
 #: Default score threshold (objectness x class). Lower finds more people and more false boxes; the tracker's
 #: two-stage association uses the low-score boxes to keep tracks alive.
-DEFAULT_SCORE_THRESHOLD = 0.1
+DEFAULT_SCORE_THRESHOLD = 0.2  # a default camera's (campus_shared.config.DetectorSettings.conf_thres)
 #: NMS IoU from the model cards: YOLOX 0.45, PicoDet 0.6.
 NMS_IOU_BY_KIND: dict[ModelKind, float] = {"yolox": 0.45, "picodet": 0.6}
 

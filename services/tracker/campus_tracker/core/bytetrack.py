@@ -176,10 +176,10 @@ class ByteTracker:
         self.frame_rate_hz = float(frame_rate_hz)
         self.max_frames_lost = config.max_frames_lost(frame_rate_hz)
         self._ids = ids if ids is not None else IdAllocator()
-        self._kf = kalman.KalmanParams(
-            config.std_weight_position, config.std_weight_velocity, config.nsa_kalman
-        )
+        std_position, std_velocity = config.kalman_std_weights(self.frame_rate_hz)
+        self._kf = kalman.KalmanParams(std_position, std_velocity, config.nsa_kalman)
         self._frame = 0
+        self._min_area = 0.0  # min_box_frac times the frame area of the current frame
         self._tab: FloatArray = np.zeros((0, _NCOL))
         self._emb: FloatArray | None = None
 
@@ -277,6 +277,7 @@ class ByteTracker:
         *,
         warp: npt.ArrayLike | None = None,
         embeddings: npt.ArrayLike | None = None,
+        frame_wh: tuple[int, int] | None = None,
     ) -> TrackerStep:
         """Advance one frame.
 
@@ -288,6 +289,8 @@ class ByteTracker:
             embeddings: optional (N,D) appearance embeddings (any scale; cosine is used; zero rows: none).
                 Only used when ``config.uses_embeddings`` (an appearance weight or veto is set); tracks keep
                 an EMA of their matched detections' ones.
+            frame_wh: the frame's width and height in pixels, for ``config.min_box_frac`` (without it no
+                reported box is dropped for its size).
 
         Returns:
             The confirmed tracks matched in this frame, with the ids started and ended in it.
@@ -295,6 +298,7 @@ class ByteTracker:
         boxes, scores_a, warp_a, emb = self._check_inputs(boxes_xyxy, scores, warp, embeddings)
         self._frame += 1
         frame = self._frame
+        self._min_area = 0.0 if frame_wh is None else self.config.min_box_frac * frame_wh[0] * frame_wh[1]
         status = self._tab[:, _STATUS]  # every track's status before this frame
         tab, iou_all = self._predict(boxes, warp_a)
         if self.config.motion_compensation and tab.shape[0] and boxes.shape[0]:
@@ -544,7 +548,7 @@ class ByteTracker:
         out_det, out_scores, out_xyxy, out_ints = report.det, report.scores, report.xyxy, report.ints
         w = out_xyxy[:, 2] - out_xyxy[:, 0]
         h = out_xyxy[:, 3] - out_xyxy[:, 1]
-        shape_ok = (w * h > cfg.min_box_area) & (w <= cfg.aspect_ratio_thresh * h)
+        shape_ok = (w * h > self._min_area) & (w <= cfg.aspect_ratio_thresh * h)
         if not shape_ok.all():
             out_det, out_xyxy, out_ints = out_det[shape_ok], out_xyxy[shape_ok], out_ints[shape_ok]
             out_scores = out_scores[shape_ok]

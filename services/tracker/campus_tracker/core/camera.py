@@ -2,8 +2,9 @@
 
 Pure (no I/O, no clock reads). People (COCO class 0) and carried objects (backpack, handbag, suitcase) are
 tracked by two ByteTrack instances sharing the camera's id allocator, so every track id is unique within
-the camera. Boxes arrive normalised; the tracker works in the frame's pixels (its thresholds, e.g.
-``min_box_area``, are in pixels). Then the scene rules (zones, lines, carried objects, map, crowding) run on
+the camera. Boxes arrive normalised; the tracker works in the frame's pixels (its size thresholds, e.g.
+``min_box_frac``, are fractions of the frame; carried objects are small, so their tracker keeps boxes of
+any size). Then the scene rules (zones, lines, carried objects, map, crowding) run on
 the tracks, and crossings of associated handoff lines become exit / entry handoffs with the track's
 appearance samples. Every person track has a global id from birth (``<camera>-<track>-<epoch>``), replaced
 by the one re-identification assigns.
@@ -12,7 +13,7 @@ by the one re-identification assigns.
 from __future__ import annotations
 
 import datetime as dt
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -114,7 +115,7 @@ class CameraTracker:
     def _build_trackers(self) -> None:
         cfg = tracker_config_from(self.config.tracker)
         self._people = ByteTracker(cfg, self.frame_rate_hz, ids=self._ids)
-        self._objects = ByteTracker(cfg, self.frame_rate_hz, ids=self._ids)
+        self._objects = ByteTracker(replace(cfg, min_box_frac=0.0), self.frame_rate_hz, ids=self._ids)
         self._scene: SceneEngine | None = None  # rebuilt on the next frame (it needs the frame size)
 
     def _build_handoffs(self) -> None:
@@ -220,9 +221,13 @@ class CameraTracker:
         person_emb = self._person_embeddings(msg, is_person)
         use_emb = person_emb is not None and self._people.config.uses_embeddings
         people = self._people.update(
-            boxes_px[is_person], scores[is_person], warp=warp, embeddings=person_emb if use_emb else None
+            boxes_px[is_person],
+            scores[is_person],
+            warp=warp,
+            embeddings=person_emb if use_emb else None,
+            frame_wh=size,
         )
-        objects = self._objects.update(boxes_px[is_object], scores[is_object], warp=warp)
+        objects = self._objects.update(boxes_px[is_object], scores[is_object], warp=warp, frame_wh=size)
         object_classes = classes[is_object]
         # Scene time runs on frames, so dwell times, speeds and travel times are right at any playback speed.
         t_s = msg.frame_index / self.frame_rate_hz

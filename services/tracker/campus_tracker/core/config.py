@@ -9,6 +9,9 @@ from typing import Any, Literal
 
 from campus_tracker.core.errors import TrackerConfigError
 
+#: The frame rate at which ``std_weight_position`` / ``std_weight_velocity`` hold as given.
+KALMAN_REFERENCE_FPS = 30.0
+
 #: Which box a confirmed track reports for a frame in which it was matched.
 OutputBox = Literal["detection", "kalman"]
 
@@ -18,9 +21,11 @@ class TrackerConfig:
     """Settings of :class:`campus_tracker.core.ByteTracker` (ByteTrack with optional BoT-SORT extras).
 
     Scores are detector confidences in [0, 1]; costs are ``1 - IoU`` (optionally fused with the score), so a
-    *higher* match threshold accepts *weaker* overlaps. The defaults were tuned on MOT17 train (FRCNN public
-    detections, sequences 02, 04, 05 and 09; 10, 11 and 13 held out). The seed's ``aspect_ratio_thresh``
-    was 5; the value here follows ByteTrack/BoT-SORT (1.6).
+    *higher* match threshold accepts *weaker* overlaps. The defaults are the one set every service and tool
+    runs; they were chosen by a held-out protocol over a fixed candidate grid, jointly on MOT17 train (FRCNN
+    public detections, 14-30 fps, leave one sequence out) and PETS09-S2L1 (YOLOX-Nano at 7 fps, one half of
+    the clip chosen on, the other scored): docs/BENCHMARKS.md, section 25. The seed's
+    ``aspect_ratio_thresh`` was 5; the value here follows ByteTrack/BoT-SORT (1.6).
     """
 
     #: Detections scoring at least this take part in the first (high-score) association and may start
@@ -30,19 +35,22 @@ class TrackerConfig:
     #: keep existing tracks alive through partial occlusion; below it they are dropped.
     track_low_thresh: float = 0.05
     #: An unmatched high detection starts a (tentative) track only if it scores at least this.
-    new_track_thresh: float = 0.7
+    new_track_thresh: float = 0.75
     #: First-stage gate on the cost ``1 - IoU*score``: pairs costlier than this never match.
-    match_thresh: float = 0.8
+    match_thresh: float = 0.9
     #: Second-stage gate on ``1 - IoU`` for low-score detections (stricter: these are less reliable).
-    low_match_thresh: float = 0.5
+    low_match_thresh: float = 0.6
     #: Gate on the cost for tentative tracks (one frame old) against the leftover high detections.
     unconfirmed_match_thresh: float = 0.7
     #: A lost track is kept (and can be recovered with its id) for this long, in seconds of video.
     track_buffer_s: float = 2.0
     #: Output boxes with width/height above this are not reported (a standing person is taller than wide).
     aspect_ratio_thresh: float = 1.6
-    #: Output boxes smaller than this area in pixels^2 are not reported.
-    min_box_area: float = 10.0
+    #: Output boxes smaller than this fraction of the frame's area are not reported (0.001 of a 768x576
+    #: frame is 442 px^2, about 13x34 px; relative, so one value serves any resolution). Off (0) by default:
+    #: MOT17 annotates people far smaller than PETS09 does, so no one value served both. Needs the frame
+    #: size (``update(frame_wh=...)``); without it no box is dropped for its size.
+    min_box_frac: float = 0.0
     #: Multiply IoU by the detection score in the first and tentative stages (ByteTrack's ``fuse_score``).
     fuse_score: bool = True
     #: Scale the Kalman measurement noise by ``(1 - score)`` (StrongSORT's NSA Kalman): confident boxes pull
@@ -51,7 +59,12 @@ class TrackerConfig:
     #: Kalman process noise: position standard deviation per frame as a fraction of box width/height.
     std_weight_position: float = 1.0 / 20.0
     #: Kalman process noise: velocity standard deviation per frame as a fraction of box width/height.
-    std_weight_velocity: float = 1.0 / 160.0
+    std_weight_velocity: float = 1.0 / 80.0
+    #: The two ``std_weight_*`` are per frame at ``KALMAN_REFERENCE_FPS`` (30); at another frame rate both
+    #: are multiplied by ``(30 / fps) ** kalman_fps_scaling``: 0 keeps them per frame whatever the rate, 1
+    #: scales them with the time between frames (a walker's box moves and turns more between two frames at
+    #: 7 fps than at 30), so one setting serves cameras from 7 to 30 fps.
+    kalman_fps_scaling: float = 1.0
     #: Which box a matched track reports: the matched detection or the Kalman-updated state.
     output_box: OutputBox = "kalman"
     #: A lost track overlapping a tracked track's matched detection with IoU above this is a duplicate and the
@@ -74,16 +87,14 @@ class TrackerConfig:
     #: PETS09 split view (OSNet x0_25) and stops two of its three crossing swaps; 1.0 turns it off. Acts only
     #: when ``update()`` gets embeddings (not on MOT17's public detections or the pipeline, which give none).
     appearance_veto_thresh: float = 0.2
-    #: Camera motion from the detections alone (no image needed), for moving cameras: each frame, the tracks
-    #: tracked in the previous frame are matched to the high-score detections on IoU, and the median of the
-    #: matched pairs' centre residuals (detection minus prediction) shifts every track's prediction before
-    #: association, recovering the common image motion a constant-velocity Kalman filter lags behind. Off by
-    #: default because campus cameras are fixed: on MOT17 train (FRCNN public detections, 30 fps, four of
-    #: seven sequences filmed moving) it raised HOTA on all 7 sequences (combined 49.6 -> 50.2, IDF1 57.6 ->
-    #: 58.4), but on the fixed PETS09 camera at 7 fps with YOLOX-Nano boxes the median of a few noisy
-    #: residuals is noise and it cost 1.7 HOTA and 3.2 IDF1 (docs/BENCHMARKS.md). Turn it on for a camera
-    #: that pans, is handheld or rides a vehicle.
-    motion_compensation: bool = False
+    #: Camera motion from the detections alone (no image needed): each frame, the tracks tracked in the
+    #: previous frame are matched to the high-score detections on IoU, and the median of the matched pairs'
+    #: centre residuals (detection minus prediction) shifts every track's prediction before association,
+    #: recovering the common image motion a constant-velocity Kalman filter lags behind. On a fixed camera
+    #: the shift is the median of a few noisy residuals: on PETS09 it cost 0.5 MOTA and 1.1 IDF1, on MOT17
+    #: it gained 0.5 HOTA (+1 to +4 on the moving cameras); the held-out protocol keeps it on. A fixed camera
+    #: may turn it off.
+    motion_compensation: bool = True
     #: Motion compensation acts only when at least this many pairs matched (fewer: no shift that frame).
     motion_min_pairs: float = 3.0
 
@@ -94,6 +105,7 @@ class TrackerConfig:
             "new_track_thresh",
             "ema_alpha",
             "appearance_veto_thresh",
+            "min_box_frac",
         ):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -107,9 +119,13 @@ class TrackerConfig:
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise TrackerConfigError(f"{name}: must be in (0, 1], got {value!r}")
-        for name in ("track_buffer_s", "min_box_area", "std_weight_position", "std_weight_velocity"):
+        for name in ("track_buffer_s", "std_weight_position", "std_weight_velocity"):
             if getattr(self, name) < 0.0:
                 raise TrackerConfigError(f"{name}: must be >= 0, got {getattr(self, name)!r}")
+        if not 0.0 <= self.kalman_fps_scaling <= 2.0:
+            raise TrackerConfigError(
+                f"kalman_fps_scaling: must be in [0, 2], got {self.kalman_fps_scaling!r}"
+            )
         if self.motion_min_pairs < 1.0:
             raise TrackerConfigError(f"motion_min_pairs: must be >= 1, got {self.motion_min_pairs!r}")
         if self.aspect_ratio_thresh <= 0.0:
@@ -123,6 +139,13 @@ class TrackerConfig:
     def uses_embeddings(self) -> bool:
         """Whether :meth:`ByteTracker.update` uses embeddings (an appearance weight or a veto is set)."""
         return self.appearance_weight > 0.0 or self.appearance_veto_thresh < 1.0
+
+    def kalman_std_weights(self, frame_rate_hz: float) -> tuple[float, float]:
+        """``(std_weight_position, std_weight_velocity)`` at ``frame_rate_hz`` (``kalman_fps_scaling``)."""
+        if frame_rate_hz <= 0.0:
+            raise TrackerConfigError(f"frame_rate_hz: must be > 0, got {frame_rate_hz!r}")
+        scale = (KALMAN_REFERENCE_FPS / frame_rate_hz) ** self.kalman_fps_scaling
+        return self.std_weight_position * scale, self.std_weight_velocity * scale
 
     def max_frames_lost(self, frame_rate_hz: float) -> int:
         """The track buffer in frames at ``frame_rate_hz`` (rounded, at least 1)."""

@@ -16,7 +16,7 @@ import numpy.typing as npt
 from pydantic import ValidationError
 
 from campus_shared.errors import MessageError
-from campus_shared.schemas.v1 import Envelope
+from campus_shared.schemas.v1 import Envelope, StatusMessage
 from campus_shared.topics import Topic
 
 M = TypeVar("M", bound=Envelope)
@@ -53,6 +53,16 @@ def decode(topic: Topic[M], payload: bytes | bytearray, *, topic_name: str | Non
         raise MessageError(
             name, f"camera_id {message.camera_id!r} does not match the topic's camera {camera!r}"
         )
+    if isinstance(message, StatusMessage):
+        owner = _status_segments(name)
+        if owner is not None and (message.service, message.instance) != owner:
+            # Likewise a status speaks only for the service instance whose topic it came on (the ACL lets
+            # each user write only its own status topics): a box cannot mark reid or another camera degraded.
+            raise MessageError(
+                name,
+                f"service/instance {message.service!r}/{message.instance!r} does not match the topic's "
+                f"{owner[0]!r}/{owner[1]!r}",
+            )
     return message
 
 
@@ -65,6 +75,17 @@ def _camera_segment(topic_name: str) -> str | None:
     if match is None or match.group(1) in ("+", "#"):
         return None
     return match.group(1)
+
+
+_STATUS_TOPIC = re.compile(r"/status/([^/]+)/([^/]+)$")
+
+
+def _status_segments(topic_name: str) -> tuple[str, str] | None:
+    """``(service, instance)`` of a ``.../status/{service}/{instance}`` topic name (no filter), else None."""
+    match = _STATUS_TOPIC.search(topic_name)
+    if match is None or {match.group(1), match.group(2)} & {"+", "#"}:
+        return None
+    return match.group(1), match.group(2)
 
 
 def peek_field(payload: bytes | bytearray, *path: str) -> object:

@@ -79,6 +79,7 @@ class ConfigApiService:
     name: str = SERVICE_NAME
     http_port: int | None = None
     _outbox: Outbox | None = None
+    _live: LiveState | None = None
     _started: asyncio.Event = field(default_factory=asyncio.Event)
 
     def status_fields(self) -> StatusFields:
@@ -86,6 +87,8 @@ class ConfigApiService:
         if self._outbox is not None:
             stats["configs_published"] = float(self._outbox.published)
             stats["config_publish_failures"] = float(self._outbox.failures)
+        if self._live is not None:
+            stats["snapshots_from_wrong_camera"] = float(self._live.foreign_snapshots)
         return StatusFields(stats=stats)
 
     async def on_command(self, ctx: ServiceContext, command: CommandMessage) -> None:
@@ -157,6 +160,7 @@ class ConfigApiService:
             live = LiveState(
                 snapshot_ttl_s=s.snapshot_ttl_s, clock=time.monotonic, people_stale_s=s.people_stale_s
             )
+            self._live = live
             t = ctx.topics
             tz = ZoneInfo(s.counts_timezone)
             listeners: list[Listener] = [

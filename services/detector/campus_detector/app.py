@@ -386,12 +386,25 @@ class DetectorService:
 
         async with asyncio.TaskGroup() as tg:
             tg.create_task(self._follow_config(ctx))
+            if ctx.instance != self.settings.camera_id:
+                tg.create_task(self._camera_commands(ctx))
             capture_task = tg.create_task(capture())
             await self._publish_loop(ctx, worker_done)
             stop.set()
             await capture_task
             if self.settings.stop_at_end:
                 ctx.stopping.set()
+
+    async def _camera_commands(self, ctx: ServiceContext) -> None:
+        """Snapshot requests go to ``commands/detector/{camera}`` (the config API asks the one camera, on
+        the topic only that camera's box may read). The runtime follows this instance's own command topic;
+        when the instance is not named after its camera (demos, tests), follow the camera's as well."""
+        sub = ctx.bus.subscribe(ctx.topics.commands(self.name, self.settings.camera_id))
+        while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
+            try:
+                await self.on_command(ctx, delivery.message)
+            except CampusError as exc:
+                log.warning("command %s failed: %s", delivery.message.command, exc)
 
     async def _publish_loop(self, ctx: ServiceContext, worker_done: asyncio.Event) -> None:
         cam = self.settings.camera_id

@@ -19,7 +19,7 @@ from campus_shared.schemas.v1 import (
     SnapshotMessage,
     ZoneOccupancy,
 )
-from campus_shared.topics import ALL_INSTANCES, TopicTree
+from campus_shared.topics import TopicTree
 
 from tests.integration.config_api.conftest import (
     CAM1,
@@ -174,7 +174,7 @@ async def test_snapshot_on_request_only_where_allowed(sqlite_api: RunningApi, mo
     assert r.status_code == 200
 
     async with mqtt_bus(mosquitto, root) as bus:
-        commands = bus.subscribe(topics.commands("detector", ALL_INSTANCES))
+        commands = bus.subscribe(topics.commands("detector", "cam1"))
         await subscribed(bus)
 
         async def fake_detector() -> str:

@@ -21,7 +21,13 @@ from campus_config_api.core.live_map import (
 )
 from campus_config_api.core.validation import parse_config
 from campus_shared.config import CameraConfig, LineRef
-from campus_shared.schemas.v1 import EventMessage, IdentityMessage, TrackedObject, TracksMessage
+from campus_shared.schemas.v1 import (
+    EventMessage,
+    IdentityMessage,
+    SnapshotMessage,
+    TrackedObject,
+    TracksMessage,
+)
 
 T0 = dt.datetime(2026, 12, 14, 12, 0, tzinfo=dt.UTC)
 BOX = (0.1, 0.2, 0.3, 0.6)
@@ -200,3 +206,29 @@ def test_alert_json_ignores_other_events() -> None:
         direction="in",
     )
     assert alert_json("cam1", crossing) is None
+
+
+async def test_snapshot_is_taken_only_from_the_camera_asked() -> None:
+    """A reply naming a pending request but coming on another camera's topic is dropped and counted; the
+    request stays open for the camera asked (issue 14, attack 2)."""
+    live = LiveState(snapshot_ttl_s=60.0, clock=lambda: 0.0)
+    future = live.expect_snapshot("r1", "cam2")
+    reply = SnapshotMessage(
+        camera_id="cam1",
+        captured_at=dt.datetime(2026, 1, 1, tzinfo=dt.UTC),
+        producer="detector/cam1",
+        request_id="r1",
+        width_px=1,
+        height_px=1,
+        people_blurred=0,
+        jpeg_b64="",
+    )
+    assert not live.put_snapshot("cam1", reply, b"\xff\xd8cam1")
+    assert live.foreign_snapshots == 1
+    assert not future.done()
+    assert live.snapshot("r1") is None
+    assert not live.put_snapshot("cam2", reply.model_copy(update={"request_id": "r2"}), b"\xff\xd8")
+    assert live.foreign_snapshots == 1  # nobody asked for r2: not counted as foreign
+    assert live.put_snapshot("cam2", reply.model_copy(update={"camera_id": "cam2"}), b"\xff\xd8cam2")
+    assert future.done()
+    assert future.result().jpeg == b"\xff\xd8cam2"

@@ -40,6 +40,8 @@ from campus_config_api.core.errors import NotFoundError
 from campus_config_api.core.live_map import alert_json, walk_of
 
 log = logging.getLogger(__name__)
+#: A snapshot reply from the wrong camera is logged on the first and then every this many occurrences.
+LOG_EVERY_FOREIGN = 100
 
 UtcClock = Callable[[], dt.datetime]
 
@@ -246,4 +248,12 @@ async def snapshot_listener(sub: Subscription[SnapshotMessage], live: LiveState,
         if not jpeg.startswith(b"\xff\xd8"):
             log.warning("snapshot on %s is not a JPEG; dropped", delivery.topic)
             continue
+        foreign = live.foreign_snapshots
         live.put_snapshot(camera, delivery.message, jpeg)
+        if live.foreign_snapshots != foreign and live.foreign_snapshots % LOG_EVERY_FOREIGN == 1:
+            log.warning(
+                "snapshot on %s answers request %s asked of another camera; dropped (%d so far)",
+                delivery.topic,
+                delivery.message.request_id,
+                live.foreign_snapshots,
+            )

@@ -35,7 +35,9 @@ class LiveState:
         self._occupancy: dict[str, OccupancyMessage] = {}
         self._frames: dict[str, HeldFrame] = {}
         self._snapshots: dict[str, HeldSnapshot] = {}
-        self._waiters: dict[str, asyncio.Future[HeldSnapshot]] = {}
+        self._waiters: dict[str, tuple[str, asyncio.Future[HeldSnapshot]]] = {}
+        #: replies naming a pending request but coming from another camera (dropped)
+        self.foreign_snapshots = 0
 
     # -- occupancy -------------------------------------------------------------------------------------
     def put_occupancy(self, message: OccupancyMessage) -> None:
@@ -68,21 +70,27 @@ class LiveState:
         return dict(self._frames), now
 
     # -- snapshots -------------------------------------------------------------------------------------
-    def expect_snapshot(self, request_id: str) -> asyncio.Future[HeldSnapshot]:
+    def expect_snapshot(self, request_id: str, camera_id: str) -> asyncio.Future[HeldSnapshot]:
+        """A future for the snapshot of ``camera_id`` answering ``request_id``."""
         future: asyncio.Future[HeldSnapshot] = asyncio.get_running_loop().create_future()
-        self._waiters[request_id] = future
+        self._waiters[request_id] = (camera_id, future)
         return future
 
     def cancel_wait(self, request_id: str) -> None:
-        future = self._waiters.pop(request_id, None)
-        if future is not None and not future.done():
-            future.cancel()
+        waiter = self._waiters.pop(request_id, None)
+        if waiter is not None and not waiter[1].done():
+            waiter[1].cancel()
 
     def put_snapshot(self, camera_id: str, message: SnapshotMessage, jpeg: bytes) -> bool:
-        """Hold a snapshot that was asked for; False (and dropped) when nobody asked for it."""
-        future = self._waiters.pop(message.request_id, None)
-        if future is None:
+        """Hold a snapshot that was asked for, from the camera it was asked of (``camera_id`` is the
+        camera of the topic it came on, which the broker's ACL vouches for); False (and dropped) when nobody
+        asked for it or another camera answers: the request stays open for the right one."""
+        waiter = self._waiters.get(message.request_id)
+        if waiter is None or waiter[0] != camera_id:
+            self.foreign_snapshots += waiter is not None
             return False
+        del self._waiters[message.request_id]
+        future = waiter[1]
         held = HeldSnapshot(camera_id, message, jpeg, self._clock() + self.snapshot_ttl_s)
         self._expire()
         self._snapshots[message.request_id] = held

@@ -6,7 +6,6 @@ from typing import Annotated, Any
 
 from campus_shared.errors import CampusError
 from campus_shared.schemas.v1 import new_message_id
-from campus_shared.topics import ALL_INSTANCES
 from fastapi import APIRouter, Depends, Path, Response
 
 from campus_config_api.adapters.live import HeldSnapshot
@@ -47,11 +46,13 @@ async def request_snapshot(ctx: Ctx, camera_id: CameraIdPath) -> Response:
     if not config.snapshot_allowed:
         raise ConflictError(f"camera {camera_id!r} does not allow snapshots (snapshot_allowed is false)")
     request_id = new_message_id()
-    future = deps.live.expect_snapshot(request_id)
+    # to the one camera asked (its detector's instance topic, which only that camera's box may read), and
+    # only a reply on that camera's snapshot topic for this request id is taken
+    future = deps.live.expect_snapshot(request_id, camera_id)
     try:
         await deps.publisher.command(
             settings.snapshot_service,
-            ALL_INSTANCES,
+            camera_id,
             "snapshot",
             request_id=request_id,
             camera_id=camera_id,

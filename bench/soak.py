@@ -403,10 +403,12 @@ async def _simulate(
                 k = pair % len(cameras)
                 other = cameras[(k + 1) % len(cameras)]
                 await buses[0].publish(
-                    t.handoffs(), feeds.handoff("exit", pair, exit_camera=cameras[k], entry_camera=other)
+                    t.handoffs(cameras[k]),
+                    feeds.handoff("exit", pair, exit_camera=cameras[k], entry_camera=other),
                 )
                 await buses[0].publish(
-                    t.handoffs(), feeds.handoff("entry", pair, exit_camera=cameras[k], entry_camera=other)
+                    t.handoffs(other),
+                    feeds.handoff("entry", pair, exit_camera=cameras[k], entry_camera=other),
                 )
                 entries += 1
                 pair += 1

@@ -113,7 +113,7 @@ class MqttSettings(BaseModel):
     queue_size: int = Field(256, ge=1, description="per QoS 0 subscription, oldest dropped when full")
     reliable_queue_size: int = Field(10_000, ge=1, description="per QoS 1 subscription, back-pressure")
     consumer_required: tuple[str, ...] = Field(
-        ("reid/handoffs", "cameras/+/identity"),
+        ("cameras/+/handoffs", "cameras/+/identity"),
         description="topic filters under topic_root whose QoS 1 publishes are sent again while the broker "
         "reports no matching subscriber (up to publish_timeout_s; then counted as unrouted): handoffs "
         "(reid) and identities (tracker); add cameras/+/events on a broker older than Mosquitto 2.0.12 "

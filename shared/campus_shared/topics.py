@@ -105,8 +105,10 @@ class TopicTree:
     def identity(self, camera_id: str) -> Topic[IdentityMessage]:
         return Topic(self._camera(camera_id, "identity"), IdentityMessage, 1, False)
 
-    def handoffs(self) -> Topic[HandoffMessage]:
-        return Topic(f"{self.root}/reid/handoffs", HandoffMessage, 1, False)
+    def handoffs(self, camera_id: str) -> Topic[HandoffMessage]:
+        """A camera's exits and entries through its handoff lines (tracker -> reid, ingest). Per camera, so
+        the broker's ACL and the envelope check bind each handoff to the box that sent it."""
+        return Topic(self._camera(camera_id, "handoffs"), HandoffMessage, 1, False)
 
     def status(self, service: str, instance: str) -> Topic[StatusMessage]:
         return Topic(f"{self.root}/status/{_segment(service)}/{_segment(instance)}", StatusMessage, 1, True)
@@ -144,7 +146,7 @@ class TopicTree:
             self.config(camera_id),
             self.snapshot(camera_id),
             self.identity(camera_id),
-            self.handoffs(),
+            self.handoffs(camera_id),
             self.status(ANY, ANY),
             self.commands(ANY, ANY),
         )  # type: ignore[return-value]

@@ -1,5 +1,5 @@
 # Cross-camera matching: stateless apart from Redis; every replica joins the shared subscription
-# $share/reid/<root>/reid/handoffs, so the broker spreads the handoffs over them.
+# $share/reid/<root>/cameras/+/handoffs, so the broker spreads the handoffs over them.
 apiVersion: apps/v1
 kind: Deployment
 metadata:

@@ -53,7 +53,7 @@ REDIS_BACKOFF_S = 5.0
 HA_RETRY_MIN_S, HA_RETRY_MAX_S = 1.0, 10.0
 AckFn = Callable[[], None] | None
 #: Last level of the per-camera topics ingest consumes.
-CAMERA_LEAVES = frozenset({"tracks", "events", "occupancy", "identity", "config"})
+CAMERA_LEAVES = frozenset({"tracks", "events", "occupancy", "identity", "handoffs", "config"})
 #: QoS 0 messages waiting for the intake at most; the oldest is dropped past that (counted). QoS 1 ones are
 #: bounded by the broker's in-flight window instead (``IngestSettings.receive_maximum``).
 QOS0_QUEUE = 100_000
@@ -135,7 +135,7 @@ class IngestService:
             (t.tracks(ANY).shared(group).name, 1),
             (t.events(ANY).shared(group).name, 1),
             (t.identity(ANY).shared(group).name, 1),
-            (t.handoffs().shared(group).name, 1),
+            (t.handoffs(ANY).shared(group).name, 1),
             (t.occupancy(ANY).name, 1),
             (t.status(ANY, ANY).name, 1),
             (t.config(ANY).name, 1),
@@ -238,7 +238,7 @@ class IngestService:
             elif kind == "identity":
                 await self._on_identity(decode(t.identity(ANY), m.payload, topic_name=name), writer, ack)
             elif kind == "handoffs":
-                msg = decode(t.handoffs(), m.payload, topic_name=name)
+                msg = decode(t.handoffs(ANY), m.payload, topic_name=name)
                 self._entries.remember(msg)
                 await writer.add(pts.handoff_lines(msg), ack, msg.captured_at.timestamp())
             elif kind == "status":
@@ -264,8 +264,6 @@ class IngestService:
         leaf = name.rsplit("/", 1)[-1]
         if leaf in CAMERA_LEAVES and t.camera_of(name) is not None:
             return leaf
-        if name == t.handoffs().name:
-            return "handoffs"
         if t.service_instance_of(name) is not None and name.startswith(f"{t.root}/status/"):
             return "status"
         return None

@@ -1,12 +1,15 @@
 """The reid service: exit galleries into Redis, entries matched against them, identities out.
 
-Subscribes to ``reid/handoffs`` (QoS 1; through ``$share/<group>/`` when ``share_group`` is set, so several
-instances split the work) and to every camera's retained ``config`` (plain subscription: brokers do not
-deliver retained messages to shared subscriptions), whose ``reid`` section sets the rule for entries of
-that camera. For an exit it stores the gallery (TTL = the exit's retention). For an entry it matches,
-claims the winner atomically in Redis, logs the decision with its scores, records the outcome (so a
-redelivered entry gets the same answer) and publishes ``identity`` to the entering camera. An entry that
-matches nothing keeps its own global id (``matched=False``). Stateless apart from Redis.
+Subscribes to every camera's ``cameras/+/handoffs`` (QoS 1; through ``$share/<group>/`` when
+``share_group`` is set, so several instances split the work) and to every camera's retained ``config``
+(plain subscription: brokers do not deliver retained messages to shared subscriptions), whose ``reid``
+section sets the rule for entries of that camera, the retention of its exits and its handoffs' size. A
+handoff over its camera's limits (size, rate: ``campus_reid.core.limits``) is counted and dropped before
+Redis. For an exit it stores the gallery (TTL = its camera's configured retention, not the message's). For
+an entry it matches against the lines its camera's config associates with its line, claims the winner
+atomically in Redis, logs the decision with its scores, records the outcome (so a redelivered entry gets
+the same answer) and publishes ``identity`` to the entering camera. An entry that matches nothing keeps its
+own global id (``matched=False``). Stateless apart from Redis.
 
 At-least-once: a handoff is acknowledged to the broker only after its outcome is in Redis (an exit stored)
 or published (an entry's identity), or after it was skipped as bad; one that was queued or being handled when
@@ -20,7 +23,9 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from dataclasses import dataclass
+import time
+from collections import Counter
+from dataclasses import dataclass, field
 
 from campus_shared.backoff import Backoff
 from campus_shared.config import CameraConfig, ReidSettings
@@ -31,6 +36,7 @@ from campus_shared.topics import ANY
 
 from campus_reid.adapters.redis_store import RedisGalleryStore, StoreError
 from campus_reid.core.errors import ReidError
+from campus_reid.core.limits import HandoffLimits, PerCameraRate, allowed_associations, size_problem
 from campus_reid.core.matcher import MatchDecision
 from campus_reid.core.ports import GalleryStore
 from campus_reid.flow import entry_from_message, exit_from_message, match_entry, store_exit
@@ -54,6 +60,8 @@ class _Stats:
     redelivered: int = 0
     bad: int = 0
     store_errors: int = 0
+    rate_limited: Counter[str] = field(default_factory=Counter)
+    too_large: Counter[str] = field(default_factory=Counter)
 
 
 class ReidService:
@@ -73,6 +81,7 @@ class ReidService:
         self._configs: dict[str, CameraConfig] = {}
         self.stats = _Stats()
         self._store_down = False
+        self._rate = PerCameraRate(settings.handoff_rate_per_camera_s, settings.handoff_burst_per_camera)
 
     def status_fields(self) -> StatusFields:
         """Counters for the heartbeat."""
@@ -88,6 +97,10 @@ class ReidService:
                 "redelivered": float(s.redelivered),
                 "bad_handoffs": float(s.bad),
                 "store_errors": float(s.store_errors),
+                "handoffs_rate_limited": float(s.rate_limited.total()),
+                "handoffs_too_large": float(s.too_large.total()),
+                **{f"handoffs_rate_limited.{c}": float(n) for c, n in sorted(s.rate_limited.items())},
+                **{f"handoffs_too_large.{c}": float(n) for c, n in sorted(s.too_large.items())},
             },
             degraded=self._store_down,
         )
@@ -120,22 +133,51 @@ class ReidService:
     async def _follow_configs(self, ctx: ServiceContext) -> None:
         sub = ctx.bus.subscribe(ctx.topics.config(ANY))
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
-            self._offer_config(delivery.message)
+            self.offer_config(delivery.message)
 
-    def _offer_config(self, msg: ConfigMessage) -> None:
+    def offer_config(self, msg: ConfigMessage) -> None:
+        """Keep a camera's config if it is newer than the one held (retained configs, in any order)."""
         cfg = msg.config
         old = self._configs.get(cfg.camera_id)
         if old is None or cfg.revision > old.revision:
             self._configs[cfg.camera_id] = cfg
 
     async def _handoffs(self, ctx: ServiceContext, store: GalleryStore) -> None:
-        topic = ctx.topics.handoffs()
+        topic = ctx.topics.handoffs(ANY)
         if self.settings.share_group:
             topic = topic.shared(self.settings.share_group)
         sub = ctx.bus.subscribe(topic, manual_ack=True)
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
-            if await self.handle_reliably(ctx, store, delivery.message, delivery.topic):
+            if not self.admit(delivery.message, delivery.topic, time.monotonic()):
+                delivery.ack()  # dropped before it touches Redis (counted)
+            elif await self.handle_reliably(ctx, store, delivery.message, delivery.topic):
                 delivery.ack()
+
+    def admit(self, msg: HandoffMessage, topic: str, now_s: float) -> bool:
+        """Whether a handoff is within its camera's limits: its size (embeddings at most the camera's
+        ``samples_k``, dimension at most ``max_embedding_dim``) and the per-camera rate. The camera is the
+        topic's (the bus refused any other in the envelope), which the broker's ACL ties to one box. A
+        refused handoff is counted per camera and logged once in a while."""
+        camera = msg.camera_id or ""
+        limits = HandoffLimits(self.reid_settings(camera).samples_k, self.settings.max_embedding_dim)
+        problem = size_problem(msg, limits)
+        if problem is not None:
+            self.stats.too_large[camera] += 1
+            if self.stats.too_large.total() % LOG_EVERY_BAD == 1:
+                log.warning("dropping handoff %s on %s: %s", msg.message_id, topic, problem)
+            return False
+        if not self._rate.allow(camera, now_s):
+            self.stats.rate_limited[camera] += 1
+            if self.stats.rate_limited[camera] % LOG_EVERY_BAD == 1:
+                log.warning(
+                    "dropping handoffs of camera %s over %.1f/s (burst %d); %d so far",
+                    camera,
+                    self._rate.rate_per_s,
+                    self._rate.burst,
+                    self.stats.rate_limited[camera],
+                )
+            return False
+        return True
 
     async def handle_reliably(
         self, ctx: ServiceContext, store: GalleryStore, msg: HandoffMessage, topic: str
@@ -177,12 +219,15 @@ class ReidService:
     async def handle(self, ctx: ServiceContext, store: GalleryStore, msg: HandoffMessage) -> None:
         """Store an exit, or match an entry and publish its identity."""
         if msg.kind == "exit":
-            key, gallery = exit_from_message(msg)
+            # the retention is the camera's stored config's, not the message's: a box cannot keep its
+            # exits (and their embeddings) longer than the campus configured
+            key, gallery = exit_from_message(msg, self.reid_settings(msg.camera_id or "").retention_s)
             await store_exit(store, key, gallery)
             self.stats.exits += 1
             log.info("exit %s: %s left %s/%s", msg.message_id, msg.global_id, msg.camera_id, msg.line)
             return
-        entry = entry_from_message(msg)
+        # matched only against the lines its camera's config associates with the line it entered by
+        entry = entry_from_message(msg, allowed_associations(msg, self._configs.get(msg.camera_id or "")))
         self.stats.entries += 1
         prior = await store.get_decision(entry.entry_id)
         if prior is not None:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 from campus_shared.codec import decode_embeddings
+from campus_shared.config import LineRef
 from campus_shared.schemas.v1 import HandoffMessage
 
 from campus_reid.core.errors import ReidError
@@ -54,8 +55,9 @@ def _vectors(msg: HandoffMessage) -> npt.NDArray[np.float32]:
         raise ReidError(f"handoff {msg.message_id}: {exc}") from exc
 
 
-def exit_from_message(msg: HandoffMessage) -> tuple[LineKey, ExitGallery]:
-    """The store key and gallery of an exit handoff."""
+def exit_from_message(msg: HandoffMessage, retention_s: float | None = None) -> tuple[LineKey, ExitGallery]:
+    """The store key and gallery of an exit handoff; ``retention_s`` (the reid service passes its camera's
+    configured one) replaces the message's own."""
     if msg.kind != "exit" or msg.camera_id is None:
         raise ReidError(f"handoff {msg.message_id} is not an exit with a camera id")
     key = LineKey(msg.camera_id, msg.line, msg.embedding_model)
@@ -65,18 +67,19 @@ def exit_from_message(msg: HandoffMessage) -> tuple[LineKey, ExitGallery]:
         camera_id=msg.camera_id,
         line=msg.line,
         exited_at_s=msg.captured_at.timestamp(),
-        retention_s=msg.retention_s,
+        retention_s=msg.retention_s if retention_s is None else retention_s,
         embeddings=_vectors(msg),
         position_norm=msg.line_position_norm,
     )
     return key, gallery
 
 
-def entry_from_message(msg: HandoffMessage) -> EntryRequest:
-    """The match request of an entry handoff."""
+def entry_from_message(msg: HandoffMessage, associated: tuple[LineRef, ...] | None = None) -> EntryRequest:
+    """The match request of an entry handoff, against ``associated`` (default: the lines it names)."""
     if msg.kind != "entry" or msg.camera_id is None:
         raise ReidError(f"handoff {msg.message_id} is not an entry with a camera id")
-    keys = tuple(LineKey(ref.camera_id, ref.line, msg.embedding_model) for ref in msg.associated)
+    refs = msg.associated if associated is None else associated
+    keys = tuple(LineKey(ref.camera_id, ref.line, msg.embedding_model) for ref in refs)
     return EntryRequest(
         entry_id=msg.message_id,
         track_id=msg.track_id,

@@ -27,6 +27,19 @@ class ReidServiceSettings(ServiceSettings):
     decision_ttl_s: float = Field(
         3600.0, gt=0, description="how long an entry's outcome is kept to answer a redelivered entry alike"
     )
+    handoff_rate_per_camera_s: float = Field(
+        5.0,
+        gt=0,
+        le=10_000,
+        description="handoffs a second one camera may send on average; the excess is dropped before Redis "
+        "(counted as handoffs_rate_limited)",
+    )
+    handoff_burst_per_camera: int = Field(
+        200, ge=1, le=1_000_000, description="handoffs one camera may send at once above the average rate"
+    )
+    max_embedding_dim: int = Field(
+        1024, ge=1, le=2048, description="handoffs with larger embeddings are dropped (handoffs_too_large)"
+    )
 
 
 def match_rule_from(reid: ReidSettings) -> MatchRule:

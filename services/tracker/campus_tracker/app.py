@@ -124,7 +124,7 @@ class TrackerService:
         sub = ctx.bus.subscribe(ctx.topics.detections(cam_id))
         tracks_topic, events_topic = ctx.topics.tracks(cam_id), ctx.topics.events(cam_id)
         occupancy_topic = ctx.topics.occupancy(cam_id)
-        handoffs_topic = ctx.topics.handoffs()
+        handoffs_topic = ctx.topics.handoffs(cam_id)
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
             try:
                 step = cam.tracker.process(delivery.message)

@@ -108,12 +108,12 @@ async def test_handoffs_reach_reid_and_ingest_through_shared_subscriptions(broke
         connect(broker, "ingest") as ingest,
         connect(broker, "tracker-cam1") as tracker1,
     ):
-        await reid.subscribe(f"$share/reid/{root}/reid/handoffs", qos=1)
-        await ingest.subscribe(f"$share/ingest/{root}/reid/handoffs", qos=1)
-        await tracker1.publish(f"{root}/reid/handoffs", b"handoff", qos=1)
+        await reid.subscribe(f"$share/reid/{root}/cameras/+/handoffs", qos=1)
+        await ingest.subscribe(f"$share/ingest/{root}/cameras/+/handoffs", qos=1)
+        await tracker1.publish(f"{root}/cameras/cam1/handoffs", b"handoff", qos=1)
         for client in (reid, ingest):
             message = await first_message(client)
-            assert str(message.topic) == f"{root}/reid/handoffs"
+            assert str(message.topic) == f"{root}/cameras/cam1/handoffs"
             assert message.payload == b"handoff"
 
 

@@ -115,8 +115,8 @@ async def test_broker_restart_loses_no_event_handoff_or_config(
                 for _ in range(frames):
                     await sender.publish(t.detections(CAMERA), feeds.detections(CAMERA, frame))
                     if frame % PAIR_EVERY_FRAMES == 0:
-                        await sender.publish(t.handoffs(), feeds.handoff("exit", pairs))
-                        await sender.publish(t.handoffs(), feeds.handoff("entry", pairs))
+                        await sender.publish(t.handoffs("west"), feeds.handoff("exit", pairs))
+                        await sender.publish(t.handoffs("east"), feeds.handoff("entry", pairs))
                         pairs += 1
                     frame += 1
                     await asyncio.sleep(1.0 / feeds.FPS)  # a camera's pace

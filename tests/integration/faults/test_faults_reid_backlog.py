@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 from campus_shared.mqtt import MqttBus, MqttSettings
+from campus_shared.schemas.v1 import HandoffMessage
+from campus_shared.topics import Topic
 
 from tests.integration.faults import feeds
 from tests.integration.faults.procs import (
@@ -91,10 +93,14 @@ async def test_reid_sigkilled_mid_backlog_loses_no_handoff_and_answers_each_entr
                 lambda s: online_since(s, "reid", instance, None), START_S, f"reid online\n{reid.log_tail()}"
             )
             await sender.wait_connected(START_S)
-            handoffs = obs.topics.handoffs()
+
+            def handoffs(msg: HandoffMessage) -> Topic[HandoffMessage]:
+                return obs.topics.handoffs(msg.camera_id or "")  # each on its camera's topic
+
             for pair in range(PAIRS_BEFORE):
-                await sender.publish(handoffs, feeds.handoff("exit", pair))
-                await sender.publish(handoffs, feeds.handoff("entry", pair))
+                for kind in ("exit", "entry"):
+                    msg = feeds.handoff(kind, pair)
+                    await sender.publish(handoffs(msg), msg)
             await obs.until(
                 lambda s: _answered(s, range(PAIRS_BEFORE)), 20.0, f"first identities\n{reid.log_tail()}"
             )
@@ -102,10 +108,11 @@ async def test_reid_sigkilled_mid_backlog_loses_no_handoff_and_answers_each_entr
             os.kill(redis_pid, signal.SIGSTOP)
             frozen = True
             for pair in range(PAIRS_BEFORE, PAIRS_BEFORE + PAIRS_BACKLOG):
-                await sender.publish(handoffs, feeds.handoff("exit", pair))
-                await sender.publish(handoffs, feeds.handoff("entry", pair))
+                for kind in ("exit", "entry"):
+                    msg = feeds.handoff(kind, pair)
+                    await sender.publish(handoffs(msg), msg)
             for message in lone:
-                await sender.publish(handoffs, message)
+                await sender.publish(handoffs(message), message)
             await obs.until(
                 lambda s: (s.stat("reid", instance, "store_errors") or 0.0) >= 2.0,
                 20.0,

@@ -137,8 +137,8 @@ async def _handoffs_while_reid_is_down(
         try:
             await sender.wait_connected(START_S)
             for pair in range(PAIRS_WHILE_DOWN):
-                await sender.publish(obs.topics.handoffs(), feeds.handoff("exit", pair))
-                await sender.publish(obs.topics.handoffs(), feeds.handoff("entry", pair))
+                await sender.publish(obs.topics.handoffs("west"), feeds.handoff("exit", pair))
+                await sender.publish(obs.topics.handoffs("east"), feeds.handoff("entry", pair))
         finally:
             await sender.close()
             runner.cancel()

@@ -76,7 +76,7 @@ async def exit_then_entry(
 ) -> None:
     """Publish pair ``pair``'s exit; with ``reid``, wait until it stored it, then run ``between``; then
     publish the entry."""
-    await obs.bus.publish(obs.topics.handoffs(), feeds.handoff("exit", pair))
+    await obs.bus.publish(obs.topics.handoffs("west"), feeds.handoff("exit", pair))
     if reid is not None:
         for _ in range(100):
             if (await obs.ping("reid", reid.instance)).stats["exits"] >= 1:
@@ -85,7 +85,7 @@ async def exit_then_entry(
             raise AssertionError(f"the exit was not stored\n{reid.log_tail()}")
     if between is not None:
         await asyncio.to_thread(between)
-    await obs.bus.publish(obs.topics.handoffs(), feeds.handoff("entry", pair))
+    await obs.bus.publish(obs.topics.handoffs("east"), feeds.handoff("entry", pair))
 
 
 async def test_redis_restart_reid_keeps_matching_and_config_api_keeps_status(

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import pytest
 from campus_shared.mqtt import MqttBus, MqttSettings
 from campus_shared.schemas.v1 import HandoffMessage
-from campus_shared.topics import Topic, TopicTree
+from campus_shared.topics import ANY, Topic, TopicTree
 
 from tests.integration.faults import feeds
 from tests.support.eventually import eventually_async
@@ -40,7 +40,7 @@ async def test_handoff_published_before_the_shared_consumer_resubscribes_is_not_
     consumer_settings = settings(broker.port, topic_prefix, client_id=f"reid-{group}", session_expiry_s=600)
     # 1. the consumer subscribes through $share with a persistent session, then goes away
     consumer = MqttBus(consumer_settings)
-    sub = consumer.subscribe(consumer_topic := _handoffs(topic_prefix).shared(group))
+    sub = consumer.subscribe(consumer_topic := _handoffs(topic_prefix, ANY).shared(group))
     task = asyncio.create_task(consumer.run())
     await consumer.wait_connected(10)
     await consumer.close()
@@ -98,5 +98,6 @@ async def test_a_topic_without_any_consumer_is_counted_unrouted_and_does_not_sta
             await task
 
 
-def _handoffs(root: str) -> Topic[HandoffMessage]:
-    return TopicTree(root).handoffs()
+def _handoffs(root: str, camera: str = "east") -> Topic[HandoffMessage]:
+    """The entering camera's handoff topic (the entries of feeds.handoff are on "east"), or a filter."""
+    return TopicTree(root).handoffs(camera)

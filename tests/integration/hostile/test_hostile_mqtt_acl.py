@@ -112,6 +112,8 @@ async def test_camera_credentials_cannot_write_configs_results_or_identities_of_
         ("tracker-cam1", f"{root}/cameras/cam2/occupancy"),
         ("tracker-cam1", f"{root}/cameras/cam1/identity"),
         ("tracker-cam1", f"{root}/cameras/cam2/identity"),
+        ("tracker-cam1", f"{root}/cameras/cam2/handoffs"),
+        ("detector-cam1", f"{root}/cameras/cam1/handoffs"),
         ("detector-cam1", f"{root}/cameras/cam2/snapshot"),
         ("tracker-cam1", f"{root}/commands/tracker/cam2"),
         ("tracker-cam1", f"{root}/commands/config-api/config-api-1"),
@@ -123,7 +125,7 @@ async def test_camera_credentials_cannot_write_configs_results_or_identities_of_
         connect(production_broker, "config-api") as api,
     ):
         # ingest reads every camera's results, identities and configs; config-api reads snapshots, status
-        for leaf in ("config", "tracks", "events", "occupancy", "identity"):
+        for leaf in ("config", "tracks", "events", "occupancy", "identity", "handoffs"):
             await watcher.subscribe(f"{root}/cameras/+/{leaf}", qos=1)
         await watcher.subscribe(f"{root}/status/#", qos=1)
         await api.subscribe(f"{root}/cameras/+/snapshot", qos=1)

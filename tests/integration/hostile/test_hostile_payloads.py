@@ -180,7 +180,7 @@ class Suite:
     def topic(self, kind: str) -> Topic[Any]:
         t = self.probe.topics
         if kind == "handoffs":
-            return t.handoffs()
+            return t.handoffs(CAMERA)
         if kind == "status":
             return t.status("tracker", "hostile")
         return getattr(t, kind)(CAMERA)  # type: ignore[no-any-return]

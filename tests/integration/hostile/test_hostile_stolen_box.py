@@ -24,10 +24,22 @@ from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
-from campus_shared.codec import encode
+import redis.asyncio as aioredis
+from campus_reid.app import ReidService
+from campus_reid.settings import ReidServiceSettings
+from campus_shared.codec import encode, encode_embeddings
+from campus_shared.config import CameraConfig, Line, LineRef, ReidSettings
 from campus_shared.mqtt import MqttSettings
-from campus_shared.schemas.v1 import SnapshotMessage, StatusMessage
+from campus_shared.runtime import run_service
+from campus_shared.schemas.v1 import (
+    ConfigMessage,
+    HandoffMessage,
+    IdentityMessage,
+    SnapshotMessage,
+    StatusMessage,
+)
 from pydantic import SecretStr
 
 from tests.integration.config_api.conftest import RunningApi, create_camera, make_settings, run_api
@@ -246,3 +258,148 @@ async def test_status_on_cam1s_topic_cannot_speak_for_other_services(
     listed = {(v["service"], v["instance"]) for v in views}
     assert not listed & {("reid", "reid-1"), ("tracker", "cam2"), ("detector", "cam2")}, views
     assert all("forged by cam1" not in str(v["config_errors"]) for v in views), views
+
+
+D = 512
+MODEL = "osnet_x0_25_msmt17.onnx"
+
+
+def _person(seed: int, k: int = 20) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    base = rng.standard_normal(D)
+    return (base[None, :] + 0.5 * rng.standard_normal((k, D))).astype(np.float32)
+
+
+def handoff_bytes(
+    kind: str, camera: str, track: int, emb: np.ndarray, *, line: str, associated: tuple[LineRef, ...] = ()
+) -> tuple[str, bytes]:
+    """A handoff's message id and payload (retention asked for: the schema's longest, 7 days)."""
+    msg = HandoffMessage(
+        camera_id=camera,
+        captured_at=_now(),
+        producer=f"tracker/{camera}",
+        kind=kind,
+        track_id=track,
+        global_id=f"{camera}-{track}-forged" if camera == "cam2" else f"{camera}-{track}-1",
+        line=line,
+        associated=associated,
+        retention_s=7 * 86400,
+        embedding_model=MODEL,
+        embedding_dim=D,
+        embedding_count=int(emb.shape[0]),
+        embeddings_f16_b64=encode_embeddings(emb),
+    )
+    return msg.message_id, encode(msg)
+
+
+def camera_config(camera: str, retention_s: float, associations: tuple[LineRef, ...]) -> bytes:
+    line = Line(name="door", start=(0.0, 0.5), end=(1.0, 0.5), handoff=True, associations=associations)
+    cfg = CameraConfig(
+        camera_id=camera, name=camera, revision=1, lines=(line,), reid=ReidSettings(retention_s=retention_s)
+    )
+    return encode(ConfigMessage(camera_id=camera, captured_at=_now(), producer="config-api/test", config=cfg))
+
+
+@contextlib.asynccontextmanager
+async def running_reid(
+    broker: DeployedMosquitto, redis_url: str, prefix: str, **extra: Any
+) -> AsyncIterator[ReidService]:
+    """The reid service on the production broker as its own user; ready once its bus is connected (it
+    registers its subscriptions before the connection completes)."""
+    settings = ReidServiceSettings(
+        instance=f"reid-{uuid.uuid4().hex[:6]}",
+        mqtt=broker_settings(broker, REID_USER),
+        redis_url=redis_url,
+        redis_prefix=prefix,
+        heartbeat_s=0.5,
+        grace_s=5.0,
+        **extra,
+    )
+    service = ReidService(settings)
+    stop = asyncio.Event()
+    task = asyncio.create_task(run_service(service, settings, install_signals=False, stop_event=stop))
+    try:
+        async with connect(broker, API_USER) as watcher:
+            await watcher.subscribe(f"{broker.topic_root}/status/reid/{settings.instance}", qos=1)
+            async with asyncio.timeout(ARRIVE_S):
+                async for message in watcher.messages:
+                    if b'"online"' in message.payload or task.done():
+                        break
+        assert not task.done(), "the reid service ended before it was online"
+        yield service
+    finally:
+        stop.set()
+        async with asyncio.timeout(20.0):
+            await task
+
+
+async def _publish_configs(broker: DeployedMosquitto, retention_cam1_s: float) -> None:
+    root = broker.topic_root
+    async with connect(broker, API_USER) as api_client:
+        cam1 = camera_config("cam1", retention_cam1_s, (LineRef(camera_id="cam2", line="door"),))
+        cam2 = camera_config("cam2", 1800.0, (LineRef(camera_id="cam1", line="door"),))
+        await api_client.publish(f"{root}/cameras/cam1/config", cam1, qos=1, retain=True)
+        await api_client.publish(f"{root}/cameras/cam2/config", cam2, qos=1, retain=True)
+
+
+async def test_forged_handoffs_of_cam1_cannot_act_for_cam2_nor_outlive_cam1s_retention(
+    production_broker: DeployedMosquitto, redis_db_url: str
+) -> None:
+    """Attack 4: cam1's box stores an exit of its own asking for 7 days' retention, then submits an entry
+    "from cam2" with the same person, so that reid would give cam2's track cam1's global id. It publishes
+    on every handoff topic it might be allowed (the old shared ``reid/handoffs`` and its own camera's).
+    cam2's real tracker then sends an entry of its own (the marker). cam2 gets the marker's identity and
+    nothing else; cam1's exit lives no longer than cam1's configured retention."""
+    root = production_broker.topic_root
+    prefix = f"t{uuid.uuid4().hex[:6]}"
+    await _publish_configs(production_broker, retention_cam1_s=60.0)
+    async with running_reid(production_broker, redis_db_url, prefix) as reid:
+        await eventually_async(
+            lambda: reid.reid_settings("cam1").retention_s == 60.0, what="reid follows cam1's config"
+        )
+        async with (
+            connect(production_broker, THIEF_TRACKER) as thief,
+            connect(production_broker, CAM2_TRACKER) as tracker2,
+        ):
+            await tracker2.subscribe(f"{root}/cameras/cam2/identity", qos=1)
+            person = _person(7)
+            exit_id, exit_payload = handoff_bytes("exit", "cam1", 1, person, line="door")
+            _, forged = handoff_bytes(
+                "entry",
+                "cam2",
+                66,
+                person + 0.01,
+                line="door",
+                associated=(LineRef(camera_id="cam1", line="door"),),
+            )
+            for topic in (f"{root}/reid/handoffs", f"{root}/cameras/cam1/handoffs"):
+                await thief.publish(topic, exit_payload, qos=1)
+                await thief.publish(topic, forged, qos=1)
+            _, marker = handoff_bytes(
+                "entry",
+                "cam2",
+                5,
+                _person(99),
+                line="door",
+                associated=(LineRef(camera_id="cam1", line="door"),),
+            )
+            for topic in (f"{root}/reid/handoffs", f"{root}/cameras/cam2/handoffs"):
+                await tracker2.publish(topic, marker, qos=1)
+            identities: list[IdentityMessage] = []
+            async with asyncio.timeout(ARRIVE_S):
+                async for message in tracker2.messages:
+                    identities.append(IdentityMessage.model_validate_json(message.payload))
+                    if identities[-1].track_id == 5:
+                        break
+        assert [(i.track_id, i.matched) for i in identities] == [(5, False)], identities
+        assert reid.stats.exits == 1
+        ttl_ms = await redis_pttl(redis_db_url, f"{prefix}:exit:{exit_id}")
+        assert 0 < ttl_ms <= 60_000, ttl_ms
+
+
+async def redis_pttl(url: str, key: str) -> int:
+    client: aioredis.Redis[bytes] = aioredis.Redis.from_url(url)
+    try:
+        return int(await client.pttl(key))
+    finally:
+        await client.aclose()  # type: ignore[attr-defined]

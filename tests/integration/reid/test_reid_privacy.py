@@ -177,8 +177,8 @@ async def test_no_image_data_on_any_topic(
         await service_online(mosquitto.port, topic_prefix, "reid", "it", timeout_s=60, alive=reid_alive)
         rng = np.random.default_rng(1)
         person = rng.standard_normal((1, 512)) + 0.3 * rng.standard_normal((20, 512))
-        await client.publish(topics.handoffs().name, encode(handoff("exit", "west", person)), qos=1)
-        await client.publish(topics.handoffs().name, encode(handoff("entry", "east", person)), qos=1)
+        await client.publish(topics.handoffs("west").name, encode(handoff("exit", "west", person)), qos=1)
+        await client.publish(topics.handoffs("east").name, encode(handoff("entry", "east", person)), qos=1)
         await eventually_async(lambda: any(t == identity for t, _ in seen), what="the identity", timeout_s=30)
         detector = processes[2]
         await eventually_async(

@@ -14,10 +14,10 @@ import pytest
 from campus_reid.app import ReidService
 from campus_reid.settings import ReidServiceSettings
 from campus_shared.codec import encode_embeddings
-from campus_shared.config import LineRef
+from campus_shared.config import CameraConfig, LineRef, ReidSettings
 from campus_shared.mqtt import MqttBus, MqttSettings
 from campus_shared.runtime import run_service
-from campus_shared.schemas.v1 import HandoffMessage, IdentityMessage
+from campus_shared.schemas.v1 import ConfigMessage, HandoffMessage, IdentityMessage
 from campus_shared.topics import ANY, TopicTree
 
 from tests.support.eventually import eventually_async
@@ -55,6 +55,10 @@ def handoff(
         embedding_count=int(emb.shape[0]),
         embeddings_f16_b64=encode_embeddings(emb),
     )
+
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.UTC)
 
 
 def settings(broker: Mosquitto, redis_url: str, root: str, prefix: str, **extra: Any) -> ReidServiceSettings:
@@ -146,13 +150,13 @@ async def test_two_instances_race_for_one_exit(
     topics = TopicTree(topic_prefix)
     try:
         async with client(mosquitto, topic_prefix) as (bus, identities):
-            await bus.publish(topics.handoffs(), handoff("exit", "west", 1, _person(1)))
+            await bus.publish(topics.handoffs("west"), handoff("exit", "west", 1, _person(1)))
             await eventually_async(
                 lambda: a.service.stats.exits + b.service.stats.exits == 1, what="one exit stored"
             )
             # Several look-alike entries at once: the shared subscription spreads them over both instances.
             for track in range(2, 8):
-                await bus.publish(topics.handoffs(), handoff("entry", "east", track, _person(1) + 0.01))
+                await bus.publish(topics.handoffs("east"), handoff("entry", "east", track, _person(1) + 0.01))
             await eventually_async(lambda: len(identities) == 6, what="six identities", timeout_s=15)
     finally:
         await a.stop()
@@ -169,17 +173,31 @@ async def test_two_instances_race_for_one_exit(
 async def test_exit_older_than_retention_cannot_match(
     mosquitto: Mosquitto, redis_db_url: str, topic_prefix: str
 ) -> None:
+    """An exit's retention is its camera's configured one (``reid.retention_s`` of the retained config),
+    whatever the message says: "south" keeps exits 0.5 s although its exit asks for 600 s."""
     svc = Running(settings(mosquitto, redis_db_url, topic_prefix, f"t{uuid.uuid4().hex[:6]}"))
     await svc.start()
     topics = TopicTree(topic_prefix)
+    south = CameraConfig(camera_id="south", name="south", revision=1, reid=ReidSettings(retention_s=0.5))
     try:
         async with client(mosquitto, topic_prefix) as (bus, identities):
-            await bus.publish(topics.handoffs(), handoff("exit", "west", 1, _person(1), retention_s=0.5))
-            await bus.publish(topics.handoffs(), handoff("exit", "west", 2, _person(2), retention_s=600.0))
+            await bus.publish(
+                topics.config("south"),
+                ConfigMessage(camera_id="south", captured_at=_now(), producer="test/1", config=south),
+            )
+            await eventually_async(
+                lambda: svc.service.reid_settings("south").retention_s == 0.5, what="south's config"
+            )
+            first = handoff("exit", "west", 1, _person(1), retention_s=600.0)
+            first = first.model_copy(update={"camera_id": "south", "global_id": "south-1-1"})
+            await bus.publish(topics.handoffs("south"), first)
+            await bus.publish(topics.handoffs("west"), handoff("exit", "west", 2, _person(2)))
             await eventually_async(lambda: svc.service.stats.exits == 2, what="two exits stored")
             await asyncio.sleep(1.0)  # the scenario's clock: the first exit's 0.5 s retention runs out
-            await bus.publish(topics.handoffs(), handoff("entry", "east", 5, _person(1) + 0.01))
-            await bus.publish(topics.handoffs(), handoff("entry", "east", 6, _person(2) + 0.01))
+            entry = handoff("entry", "east", 5, _person(1) + 0.01)
+            entry = entry.model_copy(update={"associated": (LineRef(camera_id="south", line="edge"),)})
+            await bus.publish(topics.handoffs("east"), entry)
+            await bus.publish(topics.handoffs("east"), handoff("entry", "east", 6, _person(2) + 0.01))
             await eventually_async(lambda: len(identities) == 2, what="two identities")
     finally:
         await svc.stop()
@@ -201,9 +219,9 @@ async def test_restart_loses_no_pending_handoff(
     await first.start()
     await first.stop()  # the persistent session keeps the subscription while the service is away
     async with client(mosquitto, topic_prefix) as (bus, identities):
-        await bus.publish(topics.handoffs(), handoff("exit", "west", 1, _person(1)))
+        await bus.publish(topics.handoffs("west"), handoff("exit", "west", 1, _person(1)))
         # QoS 1 publishes return once the broker has them: queued for the absent persistent session.
-        await bus.publish(topics.handoffs(), handoff("entry", "east", 9, _person(1) + 0.01))
+        await bus.publish(topics.handoffs("east"), handoff("entry", "east", 9, _person(1) + 0.01))
         second = Running(cfg)
         await second.start()
         try:

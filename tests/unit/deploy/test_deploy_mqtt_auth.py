@@ -53,7 +53,10 @@ def test_edge_users_only_get_their_own_camera() -> None:
         assert all("cam2" not in rule and "/+/" not in rule and "#" not in rule for rule in rules), rules
     assert "topic write campus/v1/cameras/cam1/detections" in blocks["detector-cam1"]
     assert "topic read campus/v1/cameras/cam1/detections" in blocks["tracker-cam1"]
-    assert "topic write campus/v1/reid/handoffs" in blocks["tracker-cam1"]
+    assert "topic write campus/v1/cameras/cam1/handoffs" in blocks["tracker-cam1"]
+    assert "topic read campus/v1/cameras/+/handoffs" in blocks["reid"]
+    assert "topic read campus/v1/cameras/+/handoffs" in blocks["ingest"]
+    assert not [b for b in blocks.values() for rule in b if "reid/handoffs" in rule]
     assert "topic readwrite campus/v1/status/tracker/cam1" in blocks["tracker-cam1"]
 
 

@@ -46,7 +46,7 @@ def test_subscriptions_are_shared_for_streams_and_plain_for_retained_topics() ->
         "$share/ingest/campus/v1/cameras/+/tracks": 1,
         "$share/ingest/campus/v1/cameras/+/events": 1,
         "$share/ingest/campus/v1/cameras/+/identity": 1,
-        "$share/ingest/campus/v1/reid/handoffs": 1,
+        "$share/ingest/campus/v1/cameras/+/handoffs": 1,
         "campus/v1/cameras/+/occupancy": 1,
         "campus/v1/status/+/+": 1,
         "campus/v1/cameras/+/config": 1,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import datetime as dt
 from typing import Any
 
 from campus_reid import app
@@ -10,7 +11,8 @@ from campus_reid.adapters.memory_store import MemoryGalleryStore
 from campus_reid.adapters.redis_store import StoreError
 from campus_reid.app import ReidService
 from campus_reid.settings import ReidServiceSettings
-from campus_shared.schemas.v1 import IdentityMessage
+from campus_shared.config import CameraConfig, ReidSettings
+from campus_shared.schemas.v1 import ConfigMessage, IdentityMessage
 
 from tests.support.reid_fakes import FakeContext, handoff, person
 
@@ -41,10 +43,14 @@ async def test_entry_takes_the_exit_identity_once_and_redelivery_is_stable() -> 
 
 
 async def test_exit_past_retention_cannot_match() -> None:
+    """The retention is the exiting camera's configured one (60 s), not the message's (7 days)."""
     svc = ReidService(ReidServiceSettings(instance="t"))
+    west = CameraConfig(camera_id="west", name="west", revision=1, reid=ReidSettings(retention_s=60.0))
+    at = dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
+    svc.offer_config(ConfigMessage(camera_id="west", captured_at=at, producer="api/1", config=west))
     store = MemoryGalleryStore()
     ctx: Any = FakeContext()
-    await svc.handle(ctx, store, handoff("exit", "west", 1, person(1), 0.0))
+    await svc.handle(ctx, store, handoff("exit", "west", 1, person(1), 0.0, retention_s=7 * 86400))
     await svc.handle(ctx, store, handoff("entry", "east", 7, person(1), 61.0))
     (_, identity), *_ = ctx.bus.published
     assert isinstance(identity, IdentityMessage)

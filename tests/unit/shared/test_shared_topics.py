@@ -13,7 +13,9 @@ def test_topic_names_and_policies() -> None:
     assert (t.config("cam1").qos, t.config("cam1").retain) == (1, True)
     assert t.status("tracker", "edge-1").name == "campus/v1/status/tracker/edge-1"
     assert t.status("tracker", "edge-1").retain
-    assert t.handoffs().name == "campus/v1/reid/handoffs"
+    assert t.handoffs("cam1").name == "campus/v1/cameras/cam1/handoffs"
+    assert t.handoffs(ANY).name == "campus/v1/cameras/+/handoffs"
+    assert t.camera_of(t.handoffs("cam1").name) == "cam1"
     assert t.commands("detector", "all").name == "campus/v1/commands/detector/all"
 
 

@@ -47,7 +47,7 @@ class Observer:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(self._tracks(self.bus.subscribe(t.tracks(ANY))))
             tg.create_task(self._events(self.bus.subscribe(t.events(ANY))))
-            tg.create_task(self._handoffs(self.bus.subscribe(t.handoffs())))
+            tg.create_task(self._handoffs(self.bus.subscribe(t.handoffs(ANY))))
             tg.create_task(self._identity(self.bus.subscribe(t.identity(ANY))))
             tg.create_task(self._configs(self.bus.subscribe(t.config(ANY))))
             tg.create_task(self._occupancy(self.bus.subscribe(t.occupancy(ANY))))

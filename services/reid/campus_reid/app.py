@@ -36,7 +36,13 @@ from campus_shared.topics import ANY
 
 from campus_reid.adapters.redis_store import RedisGalleryStore, StoreError
 from campus_reid.core.errors import ReidError
-from campus_reid.core.limits import HandoffLimits, PerCameraRate, allowed_associations, size_problem
+from campus_reid.core.limits import (
+    HandoffLimits,
+    LiveExitCap,
+    PerCameraRate,
+    allowed_associations,
+    size_problem,
+)
 from campus_reid.core.matcher import MatchDecision
 from campus_reid.core.ports import GalleryStore
 from campus_reid.flow import entry_from_message, exit_from_message, match_entry, store_exit
@@ -62,6 +68,7 @@ class _Stats:
     store_errors: int = 0
     rate_limited: Counter[str] = field(default_factory=Counter)
     too_large: Counter[str] = field(default_factory=Counter)
+    over_cap: Counter[str] = field(default_factory=Counter)
 
 
 class ReidService:
@@ -82,6 +89,7 @@ class ReidService:
         self.stats = _Stats()
         self._store_down = False
         self._rate = PerCameraRate(settings.handoff_rate_per_camera_s, settings.handoff_burst_per_camera)
+        self._exit_cap = LiveExitCap(settings.max_live_exits_per_camera)
 
     def status_fields(self) -> StatusFields:
         """Counters for the heartbeat."""
@@ -99,8 +107,10 @@ class ReidService:
                 "store_errors": float(s.store_errors),
                 "handoffs_rate_limited": float(s.rate_limited.total()),
                 "handoffs_too_large": float(s.too_large.total()),
+                "exits_over_cap": float(s.over_cap.total()),
                 **{f"handoffs_rate_limited.{c}": float(n) for c, n in sorted(s.rate_limited.items())},
                 **{f"handoffs_too_large.{c}": float(n) for c, n in sorted(s.too_large.items())},
+                **{f"exits_over_cap.{c}": float(n) for c, n in sorted(s.over_cap.items())},
             },
             degraded=self._store_down,
         )
@@ -155,7 +165,8 @@ class ReidService:
 
     def admit(self, msg: HandoffMessage, topic: str, now_s: float) -> bool:
         """Whether a handoff is within its camera's limits: its size (embeddings at most the camera's
-        ``samples_k``, dimension at most ``max_embedding_dim``) and the per-camera rate. The camera is the
+        ``samples_k``, dimension at most ``max_embedding_dim``), the per-camera rate and, for an exit, the
+        cap on the camera's live exits (its retention is its config's). The camera is the
         topic's (the bus refused any other in the envelope), which the broker's ACL ties to one box. A
         refused handoff is counted per camera and logged once in a while."""
         camera = msg.camera_id or ""
@@ -175,6 +186,17 @@ class ReidService:
                     self._rate.rate_per_s,
                     self._rate.burst,
                     self.stats.rate_limited[camera],
+                )
+            return False
+        retention_s = self.reid_settings(camera).retention_s
+        if msg.kind == "exit" and not self._exit_cap.admit(camera, now_s, now_s + retention_s):
+            self.stats.over_cap[camera] += 1
+            if self.stats.over_cap[camera] % LOG_EVERY_BAD == 1:
+                log.warning(
+                    "dropping exits of camera %s: %d live exits stored (its cap), %d so far",
+                    camera,
+                    self._exit_cap.max_per_camera,
+                    self.stats.over_cap[camera],
                 )
             return False
         return True

@@ -37,6 +37,13 @@ class ReidServiceSettings(ServiceSettings):
     handoff_burst_per_camera: int = Field(
         200, ge=1, le=1_000_000, description="handoffs one camera may send at once above the average rate"
     )
+    max_live_exits_per_camera: int = Field(
+        10_000,
+        ge=1,
+        le=10_000_000,
+        description="exits of one camera stored by this instance and not yet expired; more are dropped "
+        "before Redis (counted as exits_over_cap)",
+    )
     max_embedding_dim: int = Field(
         1024, ge=1, le=2048, description="handoffs with larger embeddings are dropped (handoffs_too_large)"
     )

@@ -403,3 +403,45 @@ async def redis_pttl(url: str, key: str) -> int:
         return int(await client.pttl(key))
     finally:
         await client.aclose()  # type: ignore[attr-defined]
+
+
+async def test_a_flood_of_cam1_exits_is_cut_per_camera_before_redis(
+    production_broker: DeployedMosquitto, redis_db_url: str
+) -> None:
+    """Attack 4, gallery growth: cam1's box sends 12 exits and one with more embeddings than cam1's
+    ``samples_k`` (20); reid (burst 5, a negligible refill) stores 5, drops the rest without touching Redis
+    and counts them in its status per camera. cam2's exit, sent after the flood, is stored: the limit is
+    cam1's alone."""
+    root = production_broker.topic_root
+    prefix = f"t{uuid.uuid4().hex[:6]}"
+    await _publish_configs(production_broker, retention_cam1_s=600.0)
+    limits = {"handoff_burst_per_camera": 5, "handoff_rate_per_camera_s": 0.001}
+    async with running_reid(production_broker, redis_db_url, prefix, **limits) as reid:
+        await eventually_async(
+            lambda: reid.reid_settings("cam1").retention_s == 600.0, what="reid follows cam1's config"
+        )
+        async with (
+            connect(production_broker, THIEF_TRACKER) as thief,
+            connect(production_broker, CAM2_TRACKER) as tracker2,
+        ):
+            _, too_large = handoff_bytes("exit", "cam1", 100, _person(100, k=21), line="door")
+            await thief.publish(f"{root}/cameras/cam1/handoffs", too_large, qos=1)
+            for track in range(12):
+                _, payload = handoff_bytes("exit", "cam1", track, _person(track), line="door")
+                await thief.publish(f"{root}/cameras/cam1/handoffs", payload, qos=1)
+            _, marker = handoff_bytes("exit", "cam2", 1, _person(50), line="door")
+            await tracker2.publish(f"{root}/cameras/cam2/handoffs", marker, qos=1)
+            await eventually_async(lambda: reid.stats.exits == 6, what="5 exits of cam1 and cam2's stored")
+        stats = reid.status_fields().stats
+    assert stats["handoffs_rate_limited.cam1"] == 7.0, stats
+    assert stats["handoffs_too_large.cam1"] == 1.0, stats
+    assert "handoffs_rate_limited.cam2" not in stats, stats
+    assert len(await redis_keys(redis_db_url, f"{prefix}:exit:*")) == 6
+
+
+async def redis_keys(url: str, pattern: str) -> list[bytes]:
+    client: aioredis.Redis[bytes] = aioredis.Redis.from_url(url)
+    try:
+        return [key async for key in client.scan_iter(match=pattern)]
+    finally:
+        await client.aclose()  # type: ignore[attr-defined]

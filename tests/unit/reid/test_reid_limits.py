@@ -5,7 +5,13 @@ from __future__ import annotations
 import datetime as dt
 
 import pytest
-from campus_reid.core.limits import HandoffLimits, PerCameraRate, allowed_associations, size_problem
+from campus_reid.core.limits import (
+    HandoffLimits,
+    LiveExitCap,
+    PerCameraRate,
+    allowed_associations,
+    size_problem,
+)
 from campus_shared.config import CameraConfig, Line, LineRef
 from campus_shared.schemas.v1 import HandoffMessage
 
@@ -71,3 +77,15 @@ def test_an_entry_is_matched_only_against_its_lines_configured_associations() ->
     config = CameraConfig(camera_id="cam1", name="cam1", lines=(door,))
     assert allowed_associations(msg, config) == (LineRef(camera_id="cam2", line="gate"),)
     assert allowed_associations(_handoff(line="other"), config) == ()
+
+
+def test_live_exits_are_capped_per_camera_until_they_expire() -> None:
+    cap = LiveExitCap(max_per_camera=2)
+    assert cap.admit("cam1", 0.0, 10.0)
+    assert cap.admit("cam1", 1.0, 5.0)
+    assert not cap.admit("cam1", 2.0, 12.0)  # two live
+    assert cap.admit("cam2", 2.0, 12.0)  # another camera
+    assert cap.live("cam1", 5.0) == 1  # the second expired
+    assert cap.admit("cam1", 5.0, 15.0)
+    assert not cap.admit("cam1", 6.0, 16.0)
+    assert cap.live("cam1", 100.0) == 0

@@ -6,16 +6,19 @@ but as many and as large as it likes. Before anything touches Redis, reid checks
 - ``HandoffLimits``: its size (embeddings at most the camera's configured ``samples_k``, dimension at most
   ``max_embedding_dim``) and, for an entry, that it names only lines its camera's config associates with
   the line it entered by (``allowed_associations``);
-- ``PerCameraRate``: a token bucket per camera (``rate_per_s`` sustained, ``burst`` at once).
+- ``PerCameraRate``: a token bucket per camera (``rate_per_s`` sustained, ``burst`` at once);
+- ``LiveExitCap``: at most ``max_per_camera`` exits of one camera stored and not yet expired.
 
 With the exit's retention taken from its camera's stored config, one camera's exits in Redis are then at
-most ``(burst + rate_per_s * retention_s) * samples_k * dim * 2`` bytes of embeddings.
+most ``min(max_per_camera, burst + rate_per_s * retention_s) * samples_k * dim * 2`` bytes of embeddings per
+reid instance (the cap is counted in the process: a restarted instance, or another replica, counts afresh).
 """
 
 from __future__ import annotations
 
+import heapq
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from campus_shared.config import CameraConfig, LineRef
 from campus_shared.schemas.v1 import HandoffMessage
@@ -89,4 +92,41 @@ class PerCameraRate:
         if bucket.tokens < 1.0:
             return False
         bucket.tokens -= 1.0
+        return True
+
+
+@dataclass(slots=True)
+class _Expiries:
+    heap: list[float] = field(default_factory=list)
+
+
+class LiveExitCap:
+    """At most ``max_per_camera`` exits per camera that this process stored and that have not expired yet
+    (a claimed exit still counts until its retention ends: the cap errs on the safe side). Times are
+    monotonic clock readings given by the caller."""
+
+    def __init__(self, max_per_camera: int) -> None:
+        if max_per_camera < 1:
+            raise ValueError("max_per_camera must be >= 1")
+        self.max_per_camera = max_per_camera
+        self._cameras: dict[str, _Expiries] = {}
+
+    def live(self, camera_id: str, now_s: float) -> int:
+        """Exits of ``camera_id`` counted as live at ``now_s``."""
+        expiries = self._cameras.get(camera_id)
+        if expiries is None:
+            return 0
+        while expiries.heap and expiries.heap[0] <= now_s:
+            heapq.heappop(expiries.heap)
+        if not expiries.heap:
+            del self._cameras[camera_id]
+            return 0
+        return len(expiries.heap)
+
+    def admit(self, camera_id: str, now_s: float, expires_at_s: float) -> bool:
+        """Count one more live exit of ``camera_id`` until ``expires_at_s``; False (not counted) when the
+        camera is at its cap."""
+        if self.live(camera_id, now_s) >= self.max_per_camera:
+            return False
+        heapq.heappush(self._cameras.setdefault(camera_id, _Expiries()).heap, expires_at_s)
         return True

@@ -350,6 +350,16 @@ def test_message_for_another_camera_on_a_cameras_topic_is_counted(suite: Suite) 
     suite.expect_counts(before, dict.fromkeys(CONSUMERS["events"], 1))
 
 
+def test_status_for_another_service_on_a_status_topic_is_counted(suite: Suite) -> None:
+    """A status names the service instance of its topic, or it is refused (issue 14, attack 3): ingest
+    and the config API count it as invalid."""
+    topic = suite.topic("status")
+    forged = json.dumps({**BASES["status"], "service": "reid", "instance": "reid-1", "state": "degraded"})
+    before = suite.counts(CONSUMERS["status"])
+    suite.probe.publish(topic.name, forged.encode())
+    suite.expect_counts(before, dict.fromkeys(CONSUMERS["status"], 1))
+
+
 def test_deeply_nested_config_does_not_crash_the_tracker(
     mosquitto: Mosquitto, tmp_path: Path, topic_prefix: str
 ) -> None:

@@ -170,7 +170,11 @@ class ReidService:
         topic's (the bus refused any other in the envelope), which the broker's ACL ties to one box. A
         refused handoff is counted per camera and logged once in a while."""
         camera = msg.camera_id or ""
-        limits = HandoffLimits(self.reid_settings(camera).samples_k, self.settings.max_embedding_dim)
+        cfg = self._configs.get(camera)
+        # a camera whose config has not arrived yet (queued handoffs delivered before the retained configs
+        # after a restart) is held only to the wire schema's bound, not to the default samples_k
+        samples_k = None if cfg is None else cfg.reid.samples_k
+        limits = HandoffLimits(samples_k, self.settings.max_embedding_dim)
         problem = size_problem(msg, limits)
         if problem is not None:
             self.stats.too_large[camera] += 1

@@ -41,6 +41,7 @@ def test_size_is_bounded_by_the_cameras_samples_k_and_the_dimension() -> None:
     assert size_problem(_handoff(20, 512), limits) is None
     assert "over the camera's samples_k of 20" in (size_problem(_handoff(21, 512), limits) or "")
     assert "over max_embedding_dim 1024" in (size_problem(_handoff(1, 2048), limits) or "")
+    assert size_problem(_handoff(200, 512), HandoffLimits(samples_k=None, max_embedding_dim=1024)) is None
 
 
 def test_rate_is_a_token_bucket_per_camera() -> None:

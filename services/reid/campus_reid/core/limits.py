@@ -29,16 +29,16 @@ MAX_TRACKED_CAMERAS = 10_000
 
 @dataclass(frozen=True, slots=True)
 class HandoffLimits:
-    """Size bounds of one handoff: ``samples_k`` comes from the camera's config, the dimension bound from
-    the service's settings."""
+    """Size bounds of one handoff: ``samples_k`` comes from the camera's config (None while it is not
+    known: the wire schema's bound of 200 applies), the dimension bound from the service's settings."""
 
-    samples_k: int
+    samples_k: int | None
     max_embedding_dim: int
 
 
 def size_problem(msg: HandoffMessage, limits: HandoffLimits) -> str | None:
     """Why ``msg`` is too large for its camera, or None."""
-    if msg.embedding_count > limits.samples_k:
+    if limits.samples_k is not None and msg.embedding_count > limits.samples_k:
         return f"{msg.embedding_count} embeddings, over the camera's samples_k of {limits.samples_k}"
     if msg.embedding_dim > limits.max_embedding_dim:
         return f"embedding dimension {msg.embedding_dim}, over max_embedding_dim {limits.max_embedding_dim}"

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import pytest
+from campus_shared.mqtt import MqttBus, MqttSettings
 from campus_shared.topics import ANY, TopicError, TopicTree
 
 
@@ -41,3 +42,12 @@ def test_camera_and_service_of_topic() -> None:
     assert t.camera_of("other/cameras/cam7/tracks") is None
     assert t.service_instance_of("campus/v1/status/reid/r1") == ("reid", "r1")
     assert t.service_instance_of("campus/v1/cameras/x/tracks") is None
+
+
+def test_default_consumer_required_covers_every_cameras_handoffs_and_identities() -> None:
+    """Handoffs are per camera: the bus's default ``consumer_required`` filters match any camera's."""
+    bus = MqttBus(MqttSettings())
+    t = TopicTree()
+    assert bus._consumer_required(t.handoffs("cam7").name)
+    assert bus._consumer_required(t.identity("cam7").name)
+    assert not bus._consumer_required(t.tracks("cam7").name)

@@ -18,6 +18,8 @@ from typing import Any
 
 import paho.mqtt.client as paho
 from paho.mqtt.enums import CallbackAPIVersion
+from paho.mqtt.packettypes import PacketTypes
+from paho.mqtt.properties import Properties
 from paho.mqtt.subscribeoptions import SubscribeOptions
 
 
@@ -52,9 +54,14 @@ class TestClient:
         tls_context: ssl.SSLContext | None = None,
         timeout: float = 10.0,
         client_id: str = "",
+        clean_start: bool = True,
+        session_expiry_s: int = 0,
     ) -> None:
         self.host, self.port, self.timeout = host, port, timeout
         self._v5 = v5
+        self._clean_start, self._session_expiry_s = clean_start, session_expiry_s
+        #: Set when the broker closes the connection after the CONNACK (e.g. another client took the id).
+        self.disconnected = asyncio.Event()
         self._client = paho.Client(
             CallbackAPIVersion.VERSION2, client_id=client_id, protocol=paho.MQTTv5 if v5 else paho.MQTTv311
         )
@@ -80,6 +87,7 @@ class TestClient:
 
     def _on_disconnect(self, _c: paho.Client, _u: Any, _f: Any, reason: Any, _p: Any) -> None:
         self._call(self._connected, True, f"disconnected: {reason}")
+        self._call(self.disconnected.set)
 
     def _on_message(self, _c: paho.Client, _u: Any, msg: paho.MQTTMessage) -> None:
         self._call(self._queue.put_nowait, Message(msg.topic, bytes(msg.payload), msg.qos, bool(msg.retain)))
@@ -126,7 +134,15 @@ class TestClient:
         c.on_publish = self._on_publish
         c.on_subscribe = self._on_subscribe
         try:
-            await asyncio.to_thread(c.connect, self.host, self.port, 30)
+            if self._v5:
+                props = Properties(PacketTypes.CONNECT)
+                if self._session_expiry_s:
+                    props.SessionExpiryInterval = self._session_expiry_s
+                await asyncio.to_thread(
+                    c.connect, self.host, self.port, 30, clean_start=self._clean_start, properties=props
+                )
+            else:
+                await asyncio.to_thread(c.connect, self.host, self.port, 30)
         except OSError as exc:
             raise MqttTestError(f"cannot connect to {self.host}:{self.port}: {exc}") from exc
         c.loop_start()

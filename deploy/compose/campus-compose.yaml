@@ -8,7 +8,9 @@
 # Every secret comes from a file (`secrets:`), each named by a required variable: compose refuses to start
 # (and `config` fails) while one is unset. There are no default passwords. The campus services turn
 # CAMPUS_*_FROM_FILE variables into settings in the image's entry point (deploy/docker/entrypoint.sh) and report
-# healthy once their own heartbeat is on the broker (deploy/docker/healthcheck.py).
+# healthy once their own heartbeat is on the broker (deploy/docker/healthcheck.py), read by the check's own
+# MQTT user (health-<user>). Every MQTT connection has its own user and client id (the user name): the broker
+# refuses any other id for a user (deploy/mosquitto/mqtt_auth.py), so no credentials can take a session.
 # tests/integration/deploy checks this file with the real Compose binary and against the settings classes.
 name: campustrack
 
@@ -45,7 +47,7 @@ services:
       - ../mosquitto/mosquitto.conf:/mosquitto/config/mosquitto.conf:ro
       - ../mosquitto/health.acl:/mosquitto/config/health.acl:ro
       - mosquitto-data:/mosquitto/data
-    secrets: [mqtt_passwd, mqtt_acl, mqtt_ca_cert, mqtt_server_cert, mqtt_server_key]
+    secrets: [mqtt_dynsec, mqtt_acl, mqtt_ca_cert, mqtt_server_cert, mqtt_server_key]
     healthcheck:
       test: ["CMD", "mosquitto_sub", "-h", "127.0.0.1", "-p", "1880", "-t", "$$SYS/broker/uptime", "-C", "1", "-W", "5"]
       interval: 15s
@@ -179,6 +181,7 @@ services:
       CAMPUS_CONFIG_API_MQTT__HOST: mosquitto
       CAMPUS_CONFIG_API_MQTT__PORT: "8883"
       CAMPUS_CONFIG_API_MQTT__USERNAME: config-api
+      CAMPUS_CONFIG_API_MQTT__CLIENT_ID: config-api
       CAMPUS_CONFIG_API_MQTT__PASSWORD_FROM_FILE: /run/secrets/mqtt_password_config-api
       CAMPUS_CONFIG_API_MQTT__TLS_CA_FILE: /run/secrets/mqtt_ca_cert
       CAMPUS_CONFIG_API_MQTT__TOPIC_ROOT: ${TOPIC_ROOT:?set TOPIC_ROOT, e.g. campus/v1}
@@ -191,7 +194,8 @@ services:
       CAMPUS_CONFIG_API_OIDC__AUDIENCE: campus-api
       CAMPUS_CONFIG_API_CORS_ORIGINS: '["${CONFIG_API_PUBLIC_URL}"]'
     ports: ["${CONFIG_API_PORT:?set CONFIG_API_PORT, e.g. 8080}:8080"]
-    secrets: [mqtt_password_config-api, mqtt_ca_cert, config_api_database_url, redis_url]
+    secrets: [mqtt_password_config-api, mqtt_password_health-config-api, mqtt_ca_cert, config_api_database_url,
+              redis_url]
     depends_on:
       mosquitto: {condition: service_healthy}
       postgres: {condition: service_healthy}
@@ -200,7 +204,8 @@ services:
     healthcheck:
       <<: *healthcheck-timing
       test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "config_api",
-             "--name", "config-api", "--http", "http://127.0.0.1:8080/healthz"]
+             "--name", "config-api", "--http", "http://127.0.0.1:8080/healthz",
+             "--user", "health-config-api", "--password-file", "/run/secrets/mqtt_password_health-config-api"]
 
   reid:
     <<: *campus-service
@@ -215,17 +220,18 @@ services:
       CAMPUS_REID_MQTT__TLS_CA_FILE: /run/secrets/mqtt_ca_cert
       CAMPUS_REID_MQTT__TOPIC_ROOT: ${TOPIC_ROOT}
       # persistent session: handoffs published while reid restarts wait in the broker (QoS 1)
-      CAMPUS_REID_MQTT__CLIENT_ID: campus-reid-1
+      CAMPUS_REID_MQTT__CLIENT_ID: reid
       CAMPUS_REID_MQTT__SESSION_EXPIRY_S: "3600"
       CAMPUS_REID_REDIS_URL_FROM_FILE: /run/secrets/redis_url
       CAMPUS_REID_SHARE_GROUP: reid
-    secrets: [mqtt_password_reid, mqtt_ca_cert, redis_url]
+    secrets: [mqtt_password_reid, mqtt_password_health-reid, mqtt_ca_cert, redis_url]
     depends_on:
       mosquitto: {condition: service_healthy}
       redis: {condition: service_healthy}
     healthcheck:
       <<: *healthcheck-timing
-      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "reid"]
+      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "reid",
+             "--user", "health-reid", "--password-file", "/run/secrets/mqtt_password_health-reid"]
 
   ingest:
     <<: *campus-service
@@ -237,6 +243,7 @@ services:
       CAMPUS_INGEST_MQTT__HOST: mosquitto
       CAMPUS_INGEST_MQTT__PORT: "8883"
       CAMPUS_INGEST_MQTT__USERNAME: ingest
+      CAMPUS_INGEST_MQTT__CLIENT_ID: ingest
       CAMPUS_INGEST_MQTT__PASSWORD_FROM_FILE: /run/secrets/mqtt_password_ingest
       CAMPUS_INGEST_MQTT__TLS_CA_FILE: /run/secrets/mqtt_ca_cert
       CAMPUS_INGEST_MQTT__TOPIC_ROOT: ${TOPIC_ROOT}
@@ -247,16 +254,22 @@ services:
       CAMPUS_INGEST_REDIS__URL_FROM_FILE: /run/secrets/redis_url
       CAMPUS_INGEST_SPOOL_DIR: /var/lib/campus/spool
       CAMPUS_INGEST_SHARE_GROUP: ingest
+      # the consumer (persistent session) is a second connection: its own user and client id
+      CAMPUS_INGEST_CONSUMER_USERNAME: ingest-consumer
+      CAMPUS_INGEST_CONSUMER_PASSWORD_FROM_FILE: /run/secrets/mqtt_password_ingest-consumer
+      CAMPUS_INGEST_CONSUMER_CLIENT_ID: ingest-consumer
       CAMPUS_INGEST_DAY_TZ: ${TZ}
     volumes: [ingest-spool:/var/lib/campus]
-    secrets: [mqtt_password_ingest, mqtt_ca_cert, redis_url, influxdb_admin_token]
+    secrets: [mqtt_password_ingest, mqtt_password_ingest-consumer, mqtt_password_health-ingest, mqtt_ca_cert,
+              redis_url, influxdb_admin_token]
     depends_on:
       mosquitto: {condition: service_healthy}
       redis: {condition: service_healthy}
       influxdb: {condition: service_healthy}
     healthcheck:
       <<: *healthcheck-timing
-      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "ingest"]
+      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "ingest",
+             "--user", "health-ingest", "--password-file", "/run/secrets/mqtt_password_health-ingest"]
 
   # ------------------------------------------------------------------------------ optional profiles
   grafana:
@@ -297,7 +310,8 @@ services:
       TZ: ${TZ:?set TZ, e.g. Europe/Berlin}
     ports: ["${HOMEASSISTANT_PORT:?set HOMEASSISTANT_PORT, e.g. 8123}:8123"]
     volumes: [homeassistant-config:/config]
-    # for the MQTT integration (host mosquitto, port 8883, user homeassistant, this password, this CA)
+    # for the MQTT integration (host mosquitto, port 8883, user homeassistant, client id homeassistant (the
+    # broker refuses any other id for this user), this password, this CA)
     secrets: [mqtt_password_homeassistant, mqtt_ca_cert]
     depends_on:
       mosquitto: {condition: service_healthy}
@@ -325,7 +339,7 @@ volumes:
 
 # Each secret file is named by a required variable (see .env.example; init_secrets.py writes them all).
 secrets:
-  mqtt_passwd: {file: "${SECRET_MQTT_PASSWD:?set SECRET_MQTT_PASSWD (run deploy/compose/init_secrets.py)}"}
+  mqtt_dynsec: {file: "${SECRET_MQTT_DYNSEC:?set SECRET_MQTT_DYNSEC (run deploy/compose/init_secrets.py)}"}
   mqtt_acl: {file: "${SECRET_MQTT_ACL:?set SECRET_MQTT_ACL}"}
   mqtt_ca_cert: {file: "${SECRET_MQTT_CA_CERT:?set SECRET_MQTT_CA_CERT}"}
   mqtt_server_cert: {file: "${SECRET_MQTT_SERVER_CERT:?set SECRET_MQTT_SERVER_CERT}"}
@@ -333,6 +347,10 @@ secrets:
   mqtt_password_config-api: {file: "${SECRET_MQTT_PASSWORD_CONFIG_API:?set SECRET_MQTT_PASSWORD_CONFIG_API}"}
   mqtt_password_reid: {file: "${SECRET_MQTT_PASSWORD_REID:?set SECRET_MQTT_PASSWORD_REID}"}
   mqtt_password_ingest: {file: "${SECRET_MQTT_PASSWORD_INGEST:?set SECRET_MQTT_PASSWORD_INGEST}"}
+  mqtt_password_ingest-consumer: {file: "${SECRET_MQTT_PASSWORD_INGEST_CONSUMER:?set SECRET_MQTT_PASSWORD_INGEST_CONSUMER}"}
+  mqtt_password_health-config-api: {file: "${SECRET_MQTT_PASSWORD_HEALTH_CONFIG_API:?set SECRET_MQTT_PASSWORD_HEALTH_CONFIG_API}"}
+  mqtt_password_health-reid: {file: "${SECRET_MQTT_PASSWORD_HEALTH_REID:?set SECRET_MQTT_PASSWORD_HEALTH_REID}"}
+  mqtt_password_health-ingest: {file: "${SECRET_MQTT_PASSWORD_HEALTH_INGEST:?set SECRET_MQTT_PASSWORD_HEALTH_INGEST}"}
   mqtt_password_homeassistant: {file: "${SECRET_MQTT_PASSWORD_HOMEASSISTANT:?set SECRET_MQTT_PASSWORD_HOMEASSISTANT}"}
   postgres_password: {file: "${SECRET_POSTGRES_PASSWORD:?set SECRET_POSTGRES_PASSWORD}"}
   config_api_database_url: {file: "${SECRET_CONFIG_API_DATABASE_URL:?set SECRET_CONFIG_API_DATABASE_URL}"}

@@ -32,12 +32,15 @@ services:
       CAMPUS_TRACKER_MQTT__HOST: ${MQTT_HOST:?set MQTT_HOST, the campus broker as this box reaches it}
       CAMPUS_TRACKER_MQTT__PORT: ${MQTT_PORT:?set MQTT_PORT, e.g. 8883}
       CAMPUS_TRACKER_MQTT__USERNAME: tracker-${CAMERA_ID}
+      # the broker refuses any other client id for this user (deploy/mosquitto/mqtt_auth.py)
+      CAMPUS_TRACKER_MQTT__CLIENT_ID: tracker-${CAMERA_ID}
       CAMPUS_TRACKER_MQTT__PASSWORD_FROM_FILE: /run/secrets/mqtt_password_tracker
       CAMPUS_TRACKER_MQTT__TLS_CA_FILE: /run/secrets/mqtt_ca_cert
       CAMPUS_TRACKER_MQTT__TOPIC_ROOT: ${TOPIC_ROOT:?set TOPIC_ROOT, e.g. campus/v1}
-    secrets: [mqtt_password_tracker, mqtt_ca_cert]
+    secrets: [mqtt_password_tracker, mqtt_password_health_tracker, mqtt_ca_cert]
     healthcheck:
-      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "tracker"]
+      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "tracker",
+             "--user", "health-tracker-${CAMERA_ID}", "--password-file", "/run/secrets/mqtt_password_health_tracker"]
       interval: 30s
       timeout: 20s
       retries: 3
@@ -57,17 +60,19 @@ services:
       CAMPUS_DETECTOR_MQTT__HOST: ${MQTT_HOST}
       CAMPUS_DETECTOR_MQTT__PORT: ${MQTT_PORT}
       CAMPUS_DETECTOR_MQTT__USERNAME: detector-${CAMERA_ID}
+      CAMPUS_DETECTOR_MQTT__CLIENT_ID: detector-${CAMERA_ID}
       CAMPUS_DETECTOR_MQTT__PASSWORD_FROM_FILE: /run/secrets/mqtt_password_detector
       CAMPUS_DETECTOR_MQTT__TLS_CA_FILE: /run/secrets/mqtt_ca_cert
       CAMPUS_DETECTOR_MQTT__TOPIC_ROOT: ${TOPIC_ROOT}
     volumes:
       - ${MODELS_DIR:?set MODELS_DIR, the folder `make models` filled}:/models:ro
-    secrets: [mqtt_password_detector, mqtt_ca_cert, camera_source]
+    secrets: [mqtt_password_detector, mqtt_password_health_detector, mqtt_ca_cert, camera_source]
     # detections are QoS 0: start sending once the tracker is up and listening
     depends_on:
       tracker: {condition: service_healthy}
     healthcheck:
-      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "detector"]
+      test: ["CMD", "campus-entrypoint", "python", "/opt/campus/healthcheck.py", "detector",
+             "--user", "health-detector-${CAMERA_ID}", "--password-file", "/run/secrets/mqtt_password_health_detector"]
       interval: 30s
       timeout: 20s
       retries: 3
@@ -77,4 +82,6 @@ secrets:
   mqtt_ca_cert: {file: "${SECRET_MQTT_CA_CERT:?set SECRET_MQTT_CA_CERT (copy mqtt_ca_cert from the server)}"}
   mqtt_password_detector: {file: "${SECRET_MQTT_PASSWORD_DETECTOR:?set SECRET_MQTT_PASSWORD_DETECTOR}"}
   mqtt_password_tracker: {file: "${SECRET_MQTT_PASSWORD_TRACKER:?set SECRET_MQTT_PASSWORD_TRACKER}"}
+  mqtt_password_health_detector: {file: "${SECRET_MQTT_PASSWORD_HEALTH_DETECTOR:?set SECRET_MQTT_PASSWORD_HEALTH_DETECTOR}"}
+  mqtt_password_health_tracker: {file: "${SECRET_MQTT_PASSWORD_HEALTH_TRACKER:?set SECRET_MQTT_PASSWORD_HEALTH_TRACKER}"}
   camera_source: {file: "${SECRET_CAMERA_SOURCE:?set SECRET_CAMERA_SOURCE, a file holding the RTSP URL}"}

@@ -9,8 +9,8 @@ writes, in ``--out`` (mode 0700; each file 0644 so the containers' own users can
   ``redis_password``, ``influxdb_admin_password``, ``influxdb_admin_token``, ``grafana_admin_password``,
   ``oidc_client_secret_<client>`` for each confidential Keycloak client of ``deploy/keycloak``;
 - the URLs that embed them: ``config_api_database_url`` (PostgreSQL), ``redis_url``;
-- MQTT: a password per service and per camera, the broker's ``mqtt_passwd`` and ``mqtt_acl``
-  (``deploy/mosquitto/mqtt_auth.py``);
+- MQTT: a password per connection (service, camera, health check), the broker's ``mqtt_dynsec``
+  (users bound to their client ids) and ``mqtt_acl`` (``deploy/mosquitto/mqtt_auth.py``);
 - TLS for the broker (with ``openssl``): ``mqtt_ca_cert`` / ``mqtt_ca_key`` (keep the key off the server
   once the certificates exist), ``mqtt_server_cert`` / ``mqtt_server_key`` for ``--broker-name`` and the
   compose service name ``mosquitto``.

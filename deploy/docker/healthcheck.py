@@ -7,9 +7,16 @@ root and instance name), reads that retained message and passes when the state i
 ``degraded`` and the message is younger than ``STALE_HEARTBEATS`` heartbeats. Optionally it also asks an
 HTTP endpoint (config_api's health route). Exit code 0 = healthy, 1 = unhealthy, 2 = misconfigured.
 
+The check connects as its own MQTT user (``--user health-reid --password-file ...``, made by
+deploy/mosquitto/mqtt_auth.py), with that user's own client id (the user name) and a clean session: the
+broker binds client ids to users, and the check must never connect as the service (it would take the
+service's client id, and so its session). Without ``--user`` it uses the service's credentials with a random
+client id (a broker without the binding).
+
 Usage inside the image (``CAMPUS_*_FROM_FILE`` secrets are turned into settings by the entry point first)::
 
-    campus-entrypoint python /opt/campus/healthcheck.py tracker
+    campus-entrypoint python /opt/campus/healthcheck.py tracker \
+        --user health-tracker-cam1 --password-file /run/secrets/mqtt_password_health
     campus-entrypoint python /opt/campus/healthcheck.py config_api --http http://127.0.0.1:8080/healthz
 """
 
@@ -24,12 +31,14 @@ import sys
 import urllib.error
 import urllib.request
 from dataclasses import dataclass
+from pathlib import Path
 
 from campus_shared.errors import CampusError
-from campus_shared.mqtt import MqttBus
+from campus_shared.mqtt import MqttBus, MqttSettings
 from campus_shared.runtime import ServiceSettings, load_settings
 from campus_shared.schemas.v1 import StatusMessage
 from campus_shared.topics import TopicTree
+from pydantic import SecretStr
 
 #: A heartbeat older than this many periods (plus ``STALE_SLACK_S``) means the service is stuck or gone.
 STALE_HEARTBEATS = 3.0
@@ -80,10 +89,29 @@ def settings_class(service: str) -> type[ServiceSettings]:
     return found[0]
 
 
-async def read_status(settings: ServiceSettings, service_name: str, wait_s: float) -> StatusMessage | None:
+def health_mqtt(settings: ServiceSettings, user: str | None, password: str | None) -> MqttSettings:
+    """The check's broker settings: the service's broker with a clean session, as ``user`` with its own
+    client id when given, else with the service's user and a random client id."""
+    update: dict[str, object] = {"client_id": None, "session_expiry_s": 0}
+    if user is not None:
+        update.update(
+            username=user,
+            password=SecretStr(password) if password is not None else None,
+            client_id=user,
+        )
+    return settings.mqtt.model_copy(update=update)
+
+
+async def read_status(
+    settings: ServiceSettings,
+    service_name: str,
+    wait_s: float,
+    mqtt: MqttSettings | None = None,
+) -> StatusMessage | None:
     """The retained status message of ``service_name``/``settings.instance``, or None within ``wait_s``."""
-    # A random client id and a clean session: never take over the service's own (persistent) session.
-    mqtt = settings.mqtt.model_copy(update={"client_id": None, "session_expiry_s": 0})
+    # A clean session, never the service's client id: never take over the service's own session.
+    if mqtt is None:
+        mqtt = health_mqtt(settings, None, None)
     bus = MqttBus(mqtt)
     sub = bus.subscribe(TopicTree(mqtt.topic_root).status(service_name, settings.instance))
     runner = asyncio.create_task(bus.run())
@@ -115,16 +143,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--name", help="service name in the status topic (default: the package suffix)")
     parser.add_argument("--http", help="also require a 2xx answer from this URL")
     parser.add_argument("--wait", type=float, default=WAIT_S, help="seconds to wait for the broker")
+    parser.add_argument("--user", help="the check's own MQTT user (e.g. health-reid); its client id too")
+    parser.add_argument("--password-file", type=Path, help="file holding --user's password")
     args = parser.parse_args(argv)
     try:
         settings = load_settings(settings_class(args.service))
-    except (CampusError, ImportError) as exc:
+        password = None
+        if args.password_file is not None:
+            password = args.password_file.read_text(encoding="utf-8").strip()
+        mqtt = health_mqtt(settings, args.user, password)
+    except (CampusError, ImportError, OSError) as exc:
         print(f"healthcheck: {exc}", file=sys.stderr)
         return 2
     verdicts = []
     if args.http:
         verdicts.append(probe_http(args.http))
-    status = asyncio.run(read_status(settings, args.name or args.service, args.wait))
+    status = asyncio.run(read_status(settings, args.name or args.service, args.wait, mqtt))
     verdicts.append(judge_status(status, dt.datetime.now(dt.UTC), settings.heartbeat_s))
     for verdict in verdicts:
         print(f"healthcheck: {'ok' if verdict.healthy else 'FAIL'}: {verdict.reason}")

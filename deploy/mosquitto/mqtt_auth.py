@@ -1,21 +1,36 @@
-"""Generate Mosquitto credentials and ACLs for CampusTrack: one user per service and per camera.
+"""Generate Mosquitto credentials and ACLs for CampusTrack: one user per MQTT client, bound to its client id.
 
 Users (their MQTT user names):
 
-- campus server: ``config-api``, ``reid``, ``ingest`` and ``homeassistant`` (for the Home Assistant profile);
-- every camera ``<cam>``: ``detector-<cam>`` and ``tracker-<cam>``, each limited to its own camera's topics.
+- campus server: ``config-api``, ``reid``, ``ingest`` and ``homeassistant`` (for the Home Assistant profile),
+  plus ``ingest-consumer`` (ingest's second connection, its persistent-session consumer);
+- every camera ``<cam>``: ``detector-<cam>`` and ``tracker-<cam>``, each limited to its own camera's topics;
+- for every service user ``<u>``: ``health-<u>``, the container health check's own user (it reads that
+  service's heartbeat and nothing else), so the check never connects as the service.
+
+**Client ids are bound to users**: a user may connect only with the client id ``client_id(user)`` (its user
+name), which the broker enforces through the dynamic security plugin's per-client ``clientid`` (Mosquitto
+2.0+); a stolen camera's credentials cannot take over reid's or ingest's persistent session. One user per
+connection and per replica: two connections never share a user.
 
 The rules come from ``acl.template`` (sections per role, placeholders ``{root}``, ``{camera}``,
 ``{service}``, ``{ha}``). Outputs, in the secrets folder (``--out``):
 
 - ``mqtt_password_<user>``: one random password per user, **kept** when the file exists (delete a file and
   run again to rotate that password);
-- ``mqtt_passwd``: the Mosquitto ``password_file`` (PBKDF2-SHA512, the ``$7$`` format of
-  ``mosquitto_passwd``), always rewritten from the password files;
-- ``mqtt_acl``: the Mosquitto ``acl_file``, always rewritten.
+- ``mqtt_dynsec``: the dynamic security plugin's configuration: every user with its password hash
+  (PBKDF2-SHA512, as ``mosquitto_passwd`` makes them), its one client id, ``disabled`` for a revoked camera's
+  users; no roles and a deny-all default, so the topic rules are the ``acl_file``'s alone. Always rewritten;
+- ``mqtt_acl``: the Mosquitto ``acl_file``, always rewritten;
+- ``mqtt_revoked``: the revoked cameras, one per line (``--revoke``); kept across runs.
 
 Run ``python deploy/mosquitto/mqtt_auth.py --out deploy/compose/secrets --cameras cam1,cam2`` (no
-dependencies beyond the standard library), then restart Mosquitto (``docker compose restart mosquitto``).
+dependencies beyond the standard library), then restart Mosquitto (``docker compose restart mosquitto``: the
+plugin reads its file only at start; persistent sessions and retained messages survive the restart).
+
+Revoke a stolen box: ``--revoke cam1`` (with the same ``--cameras``) records cam1 in ``mqtt_revoked``,
+disables its users (and their health users) in ``mqtt_dynsec``, drops their ACL blocks and deletes
+their password files; then restart Mosquitto. docs/OPERATIONS.md has the whole step (OIDC client too).
 """
 
 from __future__ import annotations
@@ -23,6 +38,7 @@ from __future__ import annotations
 import argparse
 import base64
 import hashlib
+import json
 import re
 import secrets
 import sys
@@ -46,6 +62,15 @@ SERVER_USERS: Mapping[str, tuple[str, str | None]] = {
 EDGE_ROLES: tuple[str, ...] = ("detector", "tracker")
 #: Roles whose users also get the ``[service]`` section (heartbeat and commands of a campus service).
 SERVICE_SECTION = "service"
+#: Extra connections of a campus service, each its own user: user name -> (role of its rules, owner user).
+EXTRA_CONNECTIONS: Mapping[str, tuple[str, str]] = {"ingest-consumer": ("ingest", "ingest")}
+#: Role (template section) and user-name prefix of the container health checks' users.
+HEALTH_ROLE = "health"
+HEALTH_PREFIX = "health-"
+#: Files written into the secrets folder.
+DYNSEC_FILE = "mqtt_dynsec"
+ACL_FILE = "mqtt_acl"
+REVOKED_FILE = "mqtt_revoked"
 DEFAULT_TEMPLATE = Path(__file__).with_name("acl.template")
 
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9_-]{0,62}$")
@@ -67,6 +92,16 @@ class MqttUser:
     role: str
     camera: str | None = None
     service: str | None = None
+    disabled: bool = False
+
+    @property
+    def client_id(self) -> str:
+        return client_id(self.name)
+
+
+def client_id(user: str) -> str:
+    """The one client id ``user`` may connect with (the broker refuses any other): the user name."""
+    return user
 
 
 def parse_template(text: str) -> dict[str, tuple[str, ...]]:
@@ -110,6 +145,35 @@ def campus_users(cameras: Iterable[str], *, with_homeassistant: bool = True) -> 
     return tuple(users)
 
 
+def broker_users(
+    cameras: Iterable[str], *, with_homeassistant: bool = True, revoked: Iterable[str] = ()
+) -> tuple[MqttUser, ...]:
+    """Every broker user: the service users of ``campus_users``, the extra connections, then a health-check
+    user per service user. Users of a ``revoked`` camera are kept, marked ``disabled``."""
+    gone = tuple(revoked)
+    cameras = list(cameras)
+    cameras += [c for c in gone if c not in cameras]  # a revoked camera stays listed, disabled
+    service_users = [
+        replace_disabled(u, u.camera in gone)
+        for u in campus_users(cameras, with_homeassistant=with_homeassistant)
+    ]
+    users = list(service_users)
+    names = {u.name for u in users}
+    for name, (role, owner) in EXTRA_CONNECTIONS.items():
+        if owner in names:
+            users.append(MqttUser(name, role, None, None))
+    users += [
+        MqttUser(HEALTH_PREFIX + u.name, HEALTH_ROLE, u.camera, u.service, u.disabled)
+        for u in service_users
+        if u.service is not None
+    ]
+    return tuple(users)
+
+
+def replace_disabled(user: MqttUser, disabled: bool) -> MqttUser:
+    return MqttUser(user.name, user.role, user.camera, user.service, disabled)
+
+
 def _fill(rule: str, values: Mapping[str, str | None], user: MqttUser) -> str:
     def replace(match: re.Match[str]) -> str:
         key = match.group(1)
@@ -137,12 +201,22 @@ def render_acl(
             raise MqttAuthError(f"{name} {value!r} is not a valid topic prefix")
     lines = ["# Generated by deploy/mosquitto/mqtt_auth.py from acl.template: do not edit by hand."]
     for user in users:
+        if user.disabled:
+            lines += ["", f"# user {user.name}: revoked (mqtt_revoked), no rules"]
+            continue
         if user.role not in template:
             raise MqttAuthError(f"no [{user.role}] section in the ACL template (user {user.name})")
         rules = list(template[user.role])
-        if user.service is not None and user.role not in EDGE_ROLES:
+        if user.service is not None and user.role not in (*EDGE_ROLES, HEALTH_ROLE):
             rules = list(template.get(SERVICE_SECTION, ())) + rules
-        values = {"root": topic_root, "ha": ha_prefix, "camera": user.camera, "service": user.service}
+        values = {
+            "root": topic_root,
+            "ha": ha_prefix,
+            "camera": user.camera,
+            "service": user.service,
+            # the status topic's instance: a camera's services use the camera id, campus services any
+            "instance": user.camera if user.camera is not None else "+",
+        }
         lines += ["", f"user {user.name}", *(_fill(rule, values, user) for rule in rules)]
     return "\n".join(lines) + "\n"
 
@@ -158,9 +232,59 @@ def hash_password(password: str, salt: bytes | None = None, iterations: int = PB
 def render_passwd(passwords: Mapping[str, str]) -> str:
     """The Mosquitto ``password_file`` text: ``user:hash`` lines."""
     for name, password in passwords.items():
-        if ":" in name or not password or "\n" in password:
-            raise MqttAuthError(f"user {name!r}: names may not contain ':'; passwords one non-empty line")
+        _check_password(name, password)
     return "".join(f"{name}:{hash_password(pw)}\n" for name, pw in passwords.items())
+
+
+def _check_password(name: str, password: str) -> None:
+    if ":" in name or not password or "\n" in password:
+        raise MqttAuthError(f"user {name!r}: names may not contain ':'; passwords one non-empty line")
+
+
+def dynsec_client(user: MqttUser, password: str | None, salt: bytes | None = None) -> dict[str, object]:
+    """One client of the dynamic security configuration: user name, its one client id, the password hash
+    (``salt``/``password``/``iterations``, base64, as the plugin stores them); a disabled user has no
+    password at all."""
+    entry: dict[str, object] = {
+        "username": user.name,
+        "clientid": user.client_id,
+        "textname": f"{user.role} ({user.camera or 'campus'})",
+        "roles": [],
+    }
+    if user.disabled or password is None:
+        entry["disabled"] = True
+        return entry
+    _check_password(user.name, password)
+    _, _, iterations, salt_b64, digest_b64 = hash_password(password, salt).split("$")
+    entry.update(password=digest_b64, salt=salt_b64, iterations=int(iterations))
+    return entry
+
+
+def render_dynsec(users: Sequence[MqttUser], passwords: Mapping[str, str]) -> str:
+    """The dynamic security plugin's JSON: authentication and client-id binding only. No roles, no groups,
+    no anonymous group and a deny-all default ACL, so the plugin defers every topic decision to the
+    ``acl_file`` (and nobody may use its ``$CONTROL`` API)."""
+    config = {
+        "defaultACLAccess": {
+            "publishClientSend": False,
+            "publishClientReceive": False,
+            "subscribe": False,
+            "unsubscribe": False,
+        },
+        "clients": [dynsec_client(u, passwords.get(u.name)) for u in users],
+        "groups": [],
+        "roles": [],
+    }
+    return json.dumps(config, indent=2) + "\n"
+
+
+def read_revoked(out: Path) -> tuple[str, ...]:
+    """The revoked cameras recorded in ``out`` (none when the file is missing)."""
+    path = out / REVOKED_FILE
+    if not path.exists():
+        return ()
+    lines = (line.strip() for line in path.read_text(encoding="utf-8").splitlines())
+    return tuple(line for line in lines if line and not line.startswith("#"))
 
 
 def new_password() -> str:
@@ -183,8 +307,9 @@ class GeneratedAuth:
 
     users: tuple[MqttUser, ...]
     new_passwords: tuple[str, ...]
-    passwd_file: Path
+    dynsec_file: Path
     acl_file: Path
+    revoked: tuple[str, ...] = ()
 
 
 def generate(
@@ -195,9 +320,15 @@ def generate(
     ha_prefix: str = "homeassistant",
     template_path: Path = DEFAULT_TEMPLATE,
     with_homeassistant: bool = True,
+    revoke: Iterable[str] = (),
 ) -> GeneratedAuth:
-    """Write passwords (keeping existing ones), ``mqtt_passwd`` and ``mqtt_acl`` into ``out``."""
-    users = campus_users(cameras, with_homeassistant=with_homeassistant)
+    """Write passwords (keeping existing ones), ``mqtt_dynsec`` (JSON) and ``mqtt_acl`` into ``out``.
+
+    ``revoke``: cameras to add to ``mqtt_revoked``; every recorded camera's users are disabled, have no ACL
+    rules and lose their password files (re-admitting a camera: delete its line, run again: new passwords)."""
+    cameras = list(cameras)
+    revoked = tuple(dict.fromkeys([*read_revoked(out), *revoke]))
+    users = broker_users(cameras, with_homeassistant=with_homeassistant, revoked=revoked)
     template = parse_template(template_path.read_text(encoding="utf-8"))
     acl = render_acl(users, template, topic_root=topic_root, ha_prefix=ha_prefix)
     out.mkdir(parents=True, exist_ok=True)
@@ -206,17 +337,21 @@ def generate(
     created = []
     for user in users:
         path = password_file(out, user.name)
-        if path.exists():
+        if user.disabled:
+            path.unlink(missing_ok=True)
+        elif path.exists():
             passwords[user.name] = path.read_text(encoding="utf-8").strip()
         else:
             passwords[user.name] = new_password()
             write_secret(path, passwords[user.name])
             created.append(user.name)
-    passwd = out / "mqtt_passwd"
-    acl_path = out / "mqtt_acl"
-    write_secret(passwd, render_passwd(passwords))
+    dynsec = out / DYNSEC_FILE
+    acl_path = out / ACL_FILE
+    write_secret(dynsec, render_dynsec(users, passwords))
     write_secret(acl_path, acl)
-    return GeneratedAuth(users, tuple(created), passwd, acl_path)
+    if revoked:
+        write_secret(out / REVOKED_FILE, "".join(f"{camera}\n" for camera in revoked))
+    return GeneratedAuth(users, tuple(created), dynsec, acl_path, revoked)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -229,8 +364,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--ha-prefix", default="homeassistant", help="Home Assistant discovery prefix")
     parser.add_argument("--template", type=Path, default=DEFAULT_TEMPLATE)
     parser.add_argument("--no-homeassistant", action="store_true", help="no user for Home Assistant")
+    parser.add_argument(
+        "--revoke",
+        default="",
+        help="comma-separated cameras to revoke (a stolen box): their users disabled, no ACL, no passwords",
+    )
     args = parser.parse_args(argv)
     cameras = [c.strip() for c in args.cameras.split(",") if c.strip()]
+    revoke = [c.strip() for c in args.revoke.split(",") if c.strip()]
     try:
         result = generate(
             args.out,
@@ -239,6 +380,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ha_prefix=args.ha_prefix,
             template_path=args.template,
             with_homeassistant=not args.no_homeassistant,
+            revoke=revoke,
         )
     except (MqttAuthError, OSError) as exc:
         print(f"mqtt_auth: {exc}", file=sys.stderr)
@@ -246,7 +388,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(
         f"mqtt_auth: {len(result.users)} users, new passwords for: {', '.join(result.new_passwords) or '-'}"
     )
-    print(f"mqtt_auth: wrote {result.passwd_file} and {result.acl_file}; restart mosquitto to load them")
+    if result.revoked:
+        print(f"mqtt_auth: revoked cameras (users disabled): {', '.join(result.revoked)}")
+    print(f"mqtt_auth: wrote {result.dynsec_file} and {result.acl_file}; restart mosquitto to load them")
     return 0
 
 

@@ -135,7 +135,7 @@ class TestClient:
         c.on_subscribe = self._on_subscribe
         try:
             if self._v5:
-                props = Properties(PacketTypes.CONNECT)
+                props = Properties(PacketTypes.CONNECT)  # type: ignore[no-untyped-call]
                 if self._session_expiry_s:
                     props.SessionExpiryInterval = self._session_expiry_s
                 await asyncio.to_thread(

@@ -146,15 +146,18 @@ class IngestService:
 
     def consumer_mqtt(self) -> MqttSettings:
         """The consumer connection's settings: the service's broker, with a stable client id, a persistent
-        session (``session_expiry_s``; clean start only when it is 0) and our Receive Maximum."""
+        session (``session_expiry_s``; clean start only when it is 0), our Receive Maximum and the
+        consumer's own user when one is set (the broker binds each client id to one user)."""
         s = self.settings
-        return s.mqtt.model_copy(
-            update={
-                "client_id": s.consumer_id,
-                "session_expiry_s": s.session_expiry_s,
-                "receive_maximum": s.receive_maximum,
-            }
-        )
+        update: dict[str, object] = {
+            "client_id": s.consumer_id,
+            "session_expiry_s": s.session_expiry_s,
+            "receive_maximum": s.receive_maximum,
+        }
+        if s.consumer_username is not None:
+            update["username"] = s.consumer_username
+            update["password"] = s.consumer_password
+        return s.mqtt.model_copy(update=update)
 
     def _make_consumer(self) -> MqttBus:
         mqtt = self.consumer_mqtt()

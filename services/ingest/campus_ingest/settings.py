@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from campus_shared.runtime import ServiceSettings
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, SecretStr
 from pydantic_settings import SettingsConfigDict
 
 from campus_ingest.adapters.influx import InfluxSettings
@@ -43,6 +43,14 @@ class IngestSettings(ServiceSettings):
     share_group: str = Field("ingest", pattern=r"^[a-z0-9][a-z0-9_-]{0,62}$", description="$share group")
     consumer_client_id: str | None = Field(
         None, description="stable MQTT client id of the consumer (default campus-ingest-<instance>-consumer)"
+    )
+    consumer_username: str | None = Field(
+        None,
+        description="MQTT user of the consumer connection (default: mqtt.username); a broker that binds "
+        "client ids to users (deploy/mosquitto) needs its own user: ingest-consumer",
+    )
+    consumer_password: SecretStr | None = Field(
+        None, description="password of consumer_username (default: mqtt.password)"
     )
     session_expiry_s: int = Field(3600, ge=0, description="how long the broker keeps the session while away")
     receive_maximum: int = Field(1000, ge=1, le=65535, description="unacked QoS 1 messages in flight")

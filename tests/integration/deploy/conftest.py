@@ -15,6 +15,21 @@ from tests.support.servers import _chown_tree, _Server, find_binary, free_port
 
 REPO = Path(__file__).resolve().parents[3]
 CAMERAS = ("cam1", "cam2")
+#: The dynamic security plugin in the eclipse-mosquitto image, and where Debian's mosquitto package has it.
+CONTAINER_DYNSEC_PLUGIN = "/usr/lib/mosquitto_dynamic_security.so"
+HOST_DYNSEC_PLUGINS = (
+    "/usr/lib/x86_64-linux-gnu/mosquitto_dynamic_security.so",
+    "/usr/lib/aarch64-linux-gnu/mosquitto_dynamic_security.so",
+    CONTAINER_DYNSEC_PLUGIN,
+)
+
+
+def dynsec_plugin() -> str:
+    """This machine's copy of the dynamic security plugin (Debian's mosquitto package ships it)."""
+    for path in HOST_DYNSEC_PLUGINS:
+        if Path(path).exists():
+            return path
+    raise FileNotFoundError(f"no mosquitto_dynamic_security.so in {HOST_DYNSEC_PLUGINS}")
 
 
 mqtt_auth = load_script("mqtt_auth", "deploy/mosquitto/mqtt_auth.py")
@@ -47,6 +62,7 @@ class DeployedMosquitto(_Server):
         text = (REPO / "deploy" / "mosquitto" / "mosquitto.conf").read_text()
         assert "listener 1880 127.0.0.1" in text
         assert "\nlistener 8883\n" in text
+        assert f"plugin {CONTAINER_DYNSEC_PLUGIN}\n" in text
         text = (
             text.replace("/run/secrets/", f"{self.secrets}/")
             .replace("/mosquitto/config/", f"{config_dir}/")
@@ -54,6 +70,7 @@ class DeployedMosquitto(_Server):
             .replace("listener 1880 127.0.0.1", f"listener {self.health_port} 127.0.0.1")
             .replace("\nlistener 8883\n", f"\nlistener {self.port} 127.0.0.1\n")
             .replace("log_dest stdout", "log_dest stderr")
+            .replace(CONTAINER_DYNSEC_PLUGIN, dynsec_plugin())
         )
         (self.dir / "mosquitto.conf").write_text(text)
         _chown_tree(self.dir, "mosquitto")
@@ -69,6 +86,11 @@ class DeployedMosquitto(_Server):
             except OSError:
                 return False
         return True
+
+    def reload(self) -> None:
+        """Restart the broker (the dynamic security plugin reads its file only at start); persistence keeps
+        sessions and retained messages, as ``docker compose restart mosquitto`` does."""
+        self.restart()
 
     def password(self, user: str) -> str:
         text: str = mqtt_auth.password_file(self.secrets, user).read_text()

@@ -42,7 +42,7 @@ def test_every_secret_of_the_env_example_is_generated(tmp_path: Path) -> None:
     result = init_secrets.init_secrets(out, ["cam1"], ["mqtt.campus.example"], topic_root="campus/v1")
     made = {p.name for p in out.iterdir()}
     assert secret_files_in_env_example() - OPERATOR_SECRETS <= made
-    assert set(result.created) == made - {"mqtt_passwd", "mqtt_acl"}  # those two are always rewritten
+    assert set(result.created) == made - {"mqtt_dynsec", "mqtt_acl"}  # those two are always rewritten
     assert (out.stat().st_mode & 0o777) == 0o700
     assert (out / "mqtt_ca_key").stat().st_mode & 0o077 == 0
     postgres = (out / "postgres_password").read_text().strip()
@@ -60,10 +60,16 @@ def test_every_secret_of_the_env_example_is_generated(tmp_path: Path) -> None:
 def test_a_second_run_keeps_everything(tmp_path: Path) -> None:
     out = tmp_path / "secrets"
     init_secrets.init_secrets(out, ["cam1"], ["mqtt.campus.example"], topic_root="campus/v1")
-    before = {p.name: p.read_bytes() for p in out.iterdir() if p.name not in ("mqtt_passwd", "mqtt_acl")}
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.name not in ("mqtt_dynsec", "mqtt_acl")}
     (out / "redis_url").unlink()
     again = init_secrets.init_secrets(out, ["cam1", "cam2"], ["mqtt.campus.example"], topic_root="campus/v1")
-    assert set(again.created) == {"redis_url", "mqtt_password_detector-cam2", "mqtt_password_tracker-cam2"}
+    assert set(again.created) == {
+        "redis_url",
+        "mqtt_password_detector-cam2",
+        "mqtt_password_tracker-cam2",
+        "mqtt_password_health-detector-cam2",
+        "mqtt_password_health-tracker-cam2",
+    }
     for name, content in before.items():
         assert (out / name).read_bytes() == content, name
     assert "user tracker-cam2" in (out / "mqtt_acl").read_text()

@@ -14,7 +14,7 @@ from contextlib import asynccontextmanager
 
 import pytest
 
-from tests.integration.deploy.conftest import DeployedMosquitto
+from tests.integration.deploy.conftest import DeployedMosquitto, mqtt_auth
 from tests.support.mqtt_client import Message, MqttTestError, TestClient
 
 pytestmark = pytest.mark.integration
@@ -37,6 +37,7 @@ async def connect(
         v5=True,
         tls_context=broker.tls(),
         timeout=ARRIVE_S,
+        client_id=mqtt_auth.client_id(user),  # the broker refuses any other id for this user
     )
     async with client:
         yield client
@@ -168,7 +169,12 @@ async def test_wrong_password_and_plain_tcp_are_refused(broker: DeployedMosquitt
         async with connect(broker, "reid", password="not-the-password"):
             pass
     plain = TestClient(
-        "127.0.0.1", broker.port, username="reid", password=broker.password("reid"), timeout=3.0
+        "127.0.0.1",
+        broker.port,
+        username="reid",
+        password=broker.password("reid"),
+        timeout=3.0,
+        client_id=mqtt_auth.client_id("reid"),
     )
     with pytest.raises(MqttTestError):
         async with plain:

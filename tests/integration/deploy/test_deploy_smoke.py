@@ -33,7 +33,7 @@ from campus_shared.paths import default_data_dir, default_models_dir
 from campus_shared.schemas.v1 import EventMessage
 from campus_shared.topics import TopicTree
 
-from tests.integration.deploy.conftest import DeployedMosquitto
+from tests.integration.deploy.conftest import DeployedMosquitto, mqtt_auth
 from tests.support.eventually import eventually
 from tests.support.mqtt_client import TestClient
 from tests.support.servers import OidcProvider, PostgresDatabase, VictoriaMetrics, free_port
@@ -68,6 +68,8 @@ class Running:
     process: subprocess.Popen[bytes]
     log: Path
     http: str | None = None
+    #: The compose health check's arguments after the script (its own MQTT user), secrets translated.
+    health: tuple[str, ...] = ()
 
 
 def compose_model(file: str) -> dict[str, Any]:
@@ -106,9 +108,24 @@ def base_env(home: Path) -> dict[str, str]:
     return {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(home), "LANG": "C.UTF-8"}
 
 
+def compose_health_args(service: Mapping[str, Any], secrets: Path) -> tuple[str, ...]:
+    """The ``--user``/``--password-file`` arguments of a compose service's health check (its own MQTT
+    user, bound to its own client id), with /run/secrets/* in ``secrets``."""
+    test = list(service["healthcheck"]["test"])
+    args = test[test.index("/opt/campus/healthcheck.py") + 2 :]
+    picked: list[str] = []
+    for flag in ("--user", "--password-file"):
+        assert flag in args, f"the compose health check names no {flag}: {test}"
+        value = args[args.index(flag) + 1]
+        if value.startswith("/run/secrets/"):
+            value = str(secrets / value.removeprefix("/run/secrets/"))
+        picked += [flag, value]
+    return tuple(picked)
+
+
 def healthcheck_args(run: Running) -> list[str]:
     args = [str(ENTRYPOINT), sys.executable, str(HEALTHCHECK), run.suffix, "--name", run.status_name]
-    args += ["--wait", "3"]
+    args += ["--wait", "3", *run.health]
     return [*args, "--http", run.http] if run.http else args
 
 
@@ -138,13 +155,19 @@ def secrets_dir(
     folder = tmp_path / "secrets"
     folder.mkdir()
     for name in ("mqtt_ca_cert", "mqtt_password_config-api", "mqtt_password_reid", "mqtt_password_ingest",
-                 "mqtt_password_tracker-cam1", "mqtt_password_detector-cam1"):  # fmt: skip
+                 "mqtt_password_tracker-cam1", "mqtt_password_detector-cam1", "mqtt_password_ingest-consumer",
+                 "mqtt_password_health-config-api", "mqtt_password_health-reid",
+                 "mqtt_password_health-ingest"):  # fmt: skip
         shutil.copy(broker.secrets / name, folder / name)
     (folder / "config_api_database_url").write_text(postgres_database.sqlalchemy_url + "\n")
     (folder / "redis_url").write_text(redis_db_url + "\n")
     (folder / "influxdb_admin_token").write_text("smoke-token\n")
     (folder / "mqtt_password_tracker").write_text((folder / "mqtt_password_tracker-cam1").read_text())
     (folder / "mqtt_password_detector").write_text((folder / "mqtt_password_detector-cam1").read_text())
+    for edge in ("tracker", "detector"):  # the edge compose's secret names (one camera per project)
+        shutil.copy(
+            broker.secrets / f"mqtt_password_health-{edge}-cam1", folder / f"mqtt_password_health_{edge}"
+        )
     video = default_data_dir() / "pets09_s2l1" / "vtest.avi"
     (folder / "camera_source").write_text(f"{video}\n")
     return folder
@@ -188,7 +211,8 @@ def started(
                     stderr=subprocess.STDOUT,
                 )
             http = f"http://127.0.0.1:{http_port}/healthz" if suffix == "config_api" else None
-            runs.append(Running(suffix, suffix, status_name, env, process, log, http))
+            health = compose_health_args(service, secrets_dir)
+            runs.append(Running(suffix, suffix, status_name, env, process, log, http, health))
         yield runs
     finally:
         for run in runs:
@@ -235,6 +259,7 @@ async def publish_as(broker: DeployedMosquitto, user: str, topic: str, message: 
         v5=True,
         tls_context=broker.tls(),
         timeout=10.0,
+        client_id=mqtt_auth.client_id(user),
     ) as client:
         await client.publish(topic, encode(message), qos=1)
 
@@ -277,19 +302,20 @@ def test_services_become_healthy_carry_data_and_stop_cleanly(
     viewer = oidc.token("campus-viewer")
     flows("the tracker applying revision 1", lambda: tracker_revision(api, viewer) == 1, started)
 
-    # results: an event as tracker-cam1 -> ingest (shared subscription) -> InfluxDB protocol
+    # results: an event as tracker-cam2 -> ingest (shared subscription) -> InfluxDB protocol. Not as
+    # tracker-cam1: that identity is the running tracker's, and its one client id would take its connection.
     line = f"smoke-{uuid.uuid4().hex[:8]}"
     event = EventMessage(
-        camera_id="cam1",
+        camera_id="cam2",
         captured_at=dt.datetime.now(dt.UTC),
-        producer="tracker/cam1",
+        producer="tracker/cam2",
         type="line_crossed",
         frame_index=1,
         track_id=7,
         line=line,
         direction="in",
     )
-    asyncio.run(publish_as(broker, "tracker-cam1", TopicTree(broker.topic_root).events("cam1").name, event))
+    asyncio.run(publish_as(broker, "tracker-cam2", TopicTree(broker.topic_root).events("cam2").name, event))
     series = f'{{__name__="line_crossing_count",line="{line}"}}'
     flows(
         "the crossing reaching the InfluxDB-protocol server", lambda: bool(victoria.export(series)), started

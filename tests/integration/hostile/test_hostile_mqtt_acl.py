@@ -20,7 +20,7 @@ from collections.abc import AsyncIterator, Iterator
 
 import pytest
 
-from tests.integration.deploy.conftest import DeployedMosquitto
+from tests.integration.deploy.conftest import DeployedMosquitto, mqtt_auth
 from tests.support.mqtt_client import TestClient
 
 pytestmark = pytest.mark.integration
@@ -54,6 +54,7 @@ async def connect(broker: DeployedMosquitto, user: str) -> AsyncIterator[TestCli
         v5=True,
         tls_context=broker.tls(),
         timeout=ARRIVE_S,
+        client_id=mqtt_auth.client_id(user),  # the broker refuses any other id for this user
     )
     async with client:
         yield client

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import json
 from pathlib import Path
 
 import pytest
@@ -102,6 +103,6 @@ def test_generate_keeps_existing_passwords(tmp_path: Path) -> None:
     second = auth.generate(tmp_path, ["cam1"])
     assert second.new_passwords == ("ingest",)
     assert auth.password_file(tmp_path, "reid").read_text() == kept
-    passwd = (tmp_path / "mqtt_passwd").read_text().splitlines()
-    assert sorted(line.split(":")[0] for line in passwd) == sorted(u.name for u in second.users)
+    clients = json.loads((tmp_path / "mqtt_dynsec").read_text())["clients"]
+    assert sorted(c["username"] for c in clients) == sorted(u.name for u in second.users)
     assert (tmp_path.stat().st_mode & 0o777) == 0o700

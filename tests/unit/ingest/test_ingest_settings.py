@@ -52,3 +52,18 @@ def test_subscriptions_are_shared_for_streams_and_plain_for_retained_topics() ->
         "campus/v1/cameras/+/config": 1,
         "homeassistant/status": 1,
     }
+
+
+def test_the_consumer_connects_as_its_own_user_when_one_is_set(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CAMPUS_INGEST_MQTT__USERNAME", "ingest")
+    monkeypatch.setenv("CAMPUS_INGEST_MQTT__PASSWORD", "main-secret")
+    monkeypatch.setenv("CAMPUS_INGEST_CONSUMER_CLIENT_ID", "ingest-consumer")
+    shared = IngestService(load_settings(IngestSettings)).consumer_mqtt()
+    assert (shared.username, shared.client_id) == ("ingest", "ingest-consumer")  # default: the main user
+    monkeypatch.setenv("CAMPUS_INGEST_CONSUMER_USERNAME", "ingest-consumer")
+    monkeypatch.setenv("CAMPUS_INGEST_CONSUMER_PASSWORD", "consumer-secret")
+    own = IngestService(load_settings(IngestSettings)).consumer_mqtt()
+    assert (own.username, own.client_id) == ("ingest-consumer", "ingest-consumer")
+    assert own.password is not None
+    assert own.password.get_secret_value() == "consumer-secret"
+    assert "consumer-secret" not in repr(load_settings(IngestSettings))

@@ -106,3 +106,57 @@ def test_generate_keeps_existing_passwords(tmp_path: Path) -> None:
     clients = json.loads((tmp_path / "mqtt_dynsec").read_text())["clients"]
     assert sorted(c["username"] for c in clients) == sorted(u.name for u in second.users)
     assert (tmp_path.stat().st_mode & 0o777) == 0o700
+
+
+def test_every_connection_has_its_own_user_and_health_checks_theirs() -> None:
+    names = [u.name for u in auth.broker_users(["cam1"])]
+    assert names[: len(auth.campus_users(["cam1"]))] == [u.name for u in auth.campus_users(["cam1"])]
+    assert "ingest-consumer" in names
+    health = [n for n in names if n.startswith("health-")]
+    assert health == ["health-config-api", "health-reid", "health-ingest", "health-detector-cam1",
+                      "health-tracker-cam1"]  # fmt: skip
+    assert len(set(names)) == len(names)
+    assert {auth.client_id(n) for n in names} == set(names)  # one client id per user, none shared
+
+
+def test_health_users_read_their_own_heartbeat_only() -> None:
+    blocks = _blocks(auth.render_acl(auth.broker_users(["cam1"]), _template(), topic_root="campus/v1"))
+    assert blocks["health-reid"] == ["topic read campus/v1/status/reid/+"]
+    assert blocks["health-tracker-cam1"] == ["topic read campus/v1/status/tracker/cam1"]
+    assert blocks["ingest-consumer"] == blocks["ingest"][2:]  # ingest's rules without its heartbeat/commands
+
+
+def test_dynsec_binds_each_user_to_its_client_id_and_hashes_like_mosquitto() -> None:
+    users = auth.broker_users(["cam1"])
+    config = json.loads(auth.render_dynsec(users, {u.name: f"pw-{u.name}" for u in users}))
+    assert config["roles"] == []
+    assert config["groups"] == []
+    assert not any(config["defaultACLAccess"].values())  # topics: the acl_file decides alone
+    for entry in config["clients"]:
+        assert entry["clientid"] == entry["username"]
+        salt = base64.b64decode(entry["salt"])
+        digest = hashlib.pbkdf2_hmac("sha512", f"pw-{entry['username']}".encode(), salt, entry["iterations"])
+        assert base64.b64decode(entry["password"]) == digest
+        assert len(salt) == 12
+        assert "disabled" not in entry
+
+
+def test_revoking_a_camera_disables_its_users_and_is_remembered(tmp_path: Path) -> None:
+    auth.generate(tmp_path, ["cam1", "cam2"])
+    revoked = auth.generate(tmp_path, ["cam1", "cam2"], revoke=["cam1"])
+    assert revoked.revoked == ("cam1",)
+    gone = {"detector-cam1", "tracker-cam1", "health-detector-cam1", "health-tracker-cam1"}
+    clients = {c["username"]: c for c in json.loads((tmp_path / "mqtt_dynsec").read_text())["clients"]}
+    for name in gone:
+        assert clients[name]["disabled"] is True
+        assert "password" not in clients[name]
+        assert not auth.password_file(tmp_path, name).exists()
+    assert "disabled" not in clients["tracker-cam2"]
+    blocks = _blocks((tmp_path / "mqtt_acl").read_text())
+    assert gone.isdisjoint(blocks)
+    assert "tracker-cam2" in blocks
+    # a later run without --revoke (a camera added, a camera dropped from --cameras) keeps cam1 disabled
+    later = auth.generate(tmp_path, ["cam2", "cam3"])
+    assert later.revoked == ("cam1",)
+    assert {u.name for u in later.users if u.disabled} == gone
+    assert not any(name in gone for name in later.new_passwords)

@@ -89,15 +89,18 @@ def settings_class(service: str) -> type[ServiceSettings]:
     return found[0]
 
 
-def health_mqtt(settings: ServiceSettings, user: str | None, password: str | None) -> MqttSettings:
+def health_mqtt(
+    settings: ServiceSettings, user: str | None, password: str | None, *, per_replica: bool = False
+) -> MqttSettings:
     """The check's broker settings: the service's broker with a clean session, as ``user`` with its own
-    client id when given, else with the service's user and a random client id."""
+    client id when given (``<user>.<instance>`` with ``per_replica``: replicas sharing a user on EMQX),
+    else with the service's user and a random client id."""
     update: dict[str, object] = {"client_id": None, "session_expiry_s": 0}
     if user is not None:
         update.update(
             username=user,
             password=SecretStr(password) if password is not None else None,
-            client_id=user,
+            client_id=f"{user}.{settings.instance}" if per_replica else user,
         )
     return settings.mqtt.model_copy(update=update)
 
@@ -145,13 +148,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--wait", type=float, default=WAIT_S, help="seconds to wait for the broker")
     parser.add_argument("--user", help="the check's own MQTT user (e.g. health-reid); its client id too")
     parser.add_argument("--password-file", type=Path, help="file holding --user's password")
+    parser.add_argument(
+        "--per-replica", action="store_true", help="client id <user>.<instance> (EMQX, replicas of a user)"
+    )
     args = parser.parse_args(argv)
     try:
         settings = load_settings(settings_class(args.service))
         password = None
         if args.password_file is not None:
             password = args.password_file.read_text(encoding="utf-8").strip()
-        mqtt = health_mqtt(settings, args.user, password)
+        mqtt = health_mqtt(settings, args.user, password, per_replica=args.per_replica)
     except (CampusError, ImportError, OSError) as exc:
         print(f"healthcheck: {exc}", file=sys.stderr)
         return 2

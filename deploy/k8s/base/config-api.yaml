@@ -44,6 +44,9 @@ spec:
               valueFrom: {configMapKeyRef: {name: campustrack-endpoints, key: TOPIC_ROOT}}
             - name: CAMPUS_CONFIG_API_MQTT__USERNAME
               value: config-api
+            # the broker lets user config-api connect only as config-api.<replica> (mqtt_auth.py --emqx)
+            - name: CAMPUS_CONFIG_API_MQTT__CLIENT_ID
+              value: "config-api.$(CAMPUS_CONFIG_API_INSTANCE)"
             - name: CAMPUS_CONFIG_API_MQTT__PASSWORD_FROM_FILE
               value: /run/secrets/mqtt_password_config-api
             - name: CAMPUS_CONFIG_API_MQTT__TLS_CA_FILE
@@ -66,7 +69,9 @@ spec:
             - {name: http, containerPort: 8080}
           livenessProbe:
             exec:
-              command: ["campus-entrypoint", "python", "/opt/campus/healthcheck.py", "config_api", "--name", "config-api"]
+              command: ["campus-entrypoint", "python", "/opt/campus/healthcheck.py", "config_api", "--name", "config-api",
+                        "--user", "health-config-api", "--password-file", "/run/secrets/mqtt_password_health-config-api",
+                        "--per-replica"]
             initialDelaySeconds: 60
             periodSeconds: 30
             timeoutSeconds: 20
@@ -89,6 +94,7 @@ spec:
             defaultMode: 0440
             items:
                 - {key: mqtt_password_config-api, path: mqtt_password_config-api}
+                - {key: mqtt_password_health-config-api, path: mqtt_password_health-config-api}
                 - {key: mqtt_ca_cert, path: mqtt_ca_cert}
                 - {key: config_api_database_url, path: config_api_database_url}
                 - {key: redis_url, path: redis_url}

@@ -45,6 +45,9 @@ spec:
               valueFrom: {configMapKeyRef: {name: campustrack-endpoints, key: TOPIC_ROOT}}
             - name: CAMPUS_INGEST_MQTT__USERNAME
               value: ingest
+            # the broker lets user ingest connect only as ingest.<replica> (mqtt_auth.py --emqx)
+            - name: CAMPUS_INGEST_MQTT__CLIENT_ID
+              value: "ingest.$(CAMPUS_INGEST_INSTANCE)"
             - name: CAMPUS_INGEST_MQTT__PASSWORD_FROM_FILE
               value: /run/secrets/mqtt_password_ingest
             - name: CAMPUS_INGEST_MQTT__TLS_CA_FILE
@@ -63,11 +66,20 @@ spec:
               value: /var/lib/campus/spool
             - name: CAMPUS_INGEST_SHARE_GROUP
               value: ingest
+            # the consumer (persistent session) is a second connection: its own user and client id
+            - name: CAMPUS_INGEST_CONSUMER_USERNAME
+              value: ingest-consumer
+            - name: CAMPUS_INGEST_CONSUMER_PASSWORD_FROM_FILE
+              value: /run/secrets/mqtt_password_ingest-consumer
+            - name: CAMPUS_INGEST_CONSUMER_CLIENT_ID
+              value: "ingest-consumer.$(CAMPUS_INGEST_INSTANCE)"
             - name: CAMPUS_INGEST_DAY_TZ
               valueFrom: {configMapKeyRef: {name: campustrack-endpoints, key: DAY_TZ}}
           livenessProbe:
             exec:
-              command: ["campus-entrypoint", "python", "/opt/campus/healthcheck.py", "ingest"]
+              command: ["campus-entrypoint", "python", "/opt/campus/healthcheck.py", "ingest",
+                        "--user", "health-ingest", "--password-file", "/run/secrets/mqtt_password_health-ingest",
+                        "--per-replica"]
             initialDelaySeconds: 60
             periodSeconds: 30
             timeoutSeconds: 20
@@ -88,6 +100,8 @@ spec:
             defaultMode: 0440
             items:
                 - {key: mqtt_password_ingest, path: mqtt_password_ingest}
+                - {key: mqtt_password_health-ingest, path: mqtt_password_health-ingest}
+                - {key: mqtt_password_ingest-consumer, path: mqtt_password_ingest-consumer}
                 - {key: mqtt_ca_cert, path: mqtt_ca_cert}
                 - {key: redis_url, path: redis_url}
                 - {key: influxdb_token, path: influxdb_token}

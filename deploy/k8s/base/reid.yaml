@@ -35,9 +35,10 @@ spec:
             - name: CAMPUS_REID_INSTANCE
               valueFrom: {fieldRef: {fieldPath: metadata.name}}
             # a persistent session per pod (a rescheduled pod gets a new name: its queued handoffs go to
-            # the other members of the shared subscription only while their sessions are up)
+            # the other members of the shared subscription only while their sessions are up). The broker
+            # lets user reid connect only as reid.<replica> (mqtt_auth.py --emqx): no takeover by others.
             - name: CAMPUS_REID_MQTT__CLIENT_ID
-              valueFrom: {fieldRef: {fieldPath: metadata.name}}
+              value: "reid.$(CAMPUS_REID_INSTANCE)"
             - name: CAMPUS_REID_MQTT__SESSION_EXPIRY_S
               value: "3600"
             - name: CAMPUS_REID_LOG_LEVEL
@@ -60,7 +61,9 @@ spec:
               value: reid
           livenessProbe:
             exec:
-              command: ["campus-entrypoint", "python", "/opt/campus/healthcheck.py", "reid"]
+              command: ["campus-entrypoint", "python", "/opt/campus/healthcheck.py", "reid",
+                        "--user", "health-reid", "--password-file", "/run/secrets/mqtt_password_health-reid",
+                        "--per-replica"]
             initialDelaySeconds: 60
             periodSeconds: 30
             timeoutSeconds: 20
@@ -80,6 +83,7 @@ spec:
             defaultMode: 0440
             items:
                 - {key: mqtt_password_reid, path: mqtt_password_reid}
+                - {key: mqtt_password_health-reid, path: mqtt_password_health-reid}
                 - {key: mqtt_ca_cert, path: mqtt_ca_cert}
                 - {key: redis_url, path: redis_url}
 ---

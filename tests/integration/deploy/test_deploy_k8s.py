@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
+import re
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -225,3 +226,32 @@ def test_reid_and_ingest_scale_out_on_shared_subscriptions() -> None:
         env = container_env(deployment["spec"]["template"]["spec"]["containers"][0], objects)
         assert env[share_var] == name
         assert env[share_var.replace("SHARE_GROUP", "INSTANCE")] == POD_NAME  # unique per replica
+
+
+def test_mqtt_client_ids_are_bound_to_their_users() -> None:
+    """Every connection's client id is ``<its user>.<pod name>`` (the EMQX rule of ``mqtt_auth.py --emqx``),
+    built by Kubernetes' dependent-variable expansion from a variable defined earlier in the same list, and
+    the liveness probe logs in as the service's own health user, per replica."""
+    for obj in deployments(build(OVERLAY)):
+        for container in obj["spec"]["template"]["spec"]["containers"]:
+            values: dict[str, str] = {}
+            for item in container["env"]:
+                for ref in re.findall(r"\$\(([A-Z0-9_]+)\)", str(item.get("value", ""))):
+                    assert ref in values, f"{item['name']}: $({ref}) is not defined before it"
+                values[item["name"]] = str(item.get("value", ""))
+            prefix = next(k.removesuffix("INSTANCE") for k in values if k.endswith("_INSTANCE"))
+            pairs = [("MQTT__USERNAME", "MQTT__CLIENT_ID"), ("CONSUMER_USERNAME", "CONSUMER_CLIENT_ID")]
+            for user_key, id_key in pairs:
+                if prefix + user_key in values:
+                    user = values[prefix + user_key]
+                    assert values[prefix + id_key] == f"{user}.$({prefix}INSTANCE)", id_key
+            probe = container["livenessProbe"]["exec"]["command"]
+            user = values[prefix + "MQTT__USERNAME"]
+            assert probe[probe.index("--user") + 1] == f"health-{user}"
+            assert probe[probe.index("--password-file") + 1] == f"/run/secrets/mqtt_password_health-{user}"
+            assert "--per-replica" in probe
+            mounted = {
+                i["path"] for v in obj["spec"]["template"]["spec"]["volumes"] if "secret" in v
+                for i in v["secret"]["items"]
+            }  # fmt: skip
+            assert f"mqtt_password_health-{user}" in mounted

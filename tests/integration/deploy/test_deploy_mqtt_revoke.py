@@ -55,15 +55,14 @@ def client(
 
 
 def revoke(broker: DeployedMosquitto, camera: str) -> str:
-    """The documented step, as an operator runs it: the generator's command line."""
+    """The documented step, as an operator runs it: the generator's command line (the cameras are read
+    from the existing mqtt_dynsec)."""
     result = subprocess.run(
         [
             sys.executable,
             str(REPO / "deploy" / "mosquitto" / "mqtt_auth.py"),
             "--out",
             str(broker.secrets),
-            "--cameras",
-            ",".join(CAMERAS),
             "--topic-root",
             broker.topic_root,
             "--revoke",

@@ -55,3 +55,17 @@ def test_settings_class_is_found(service: str) -> None:
     cls = health.settings_class(service)
     assert issubclass(cls, ServiceSettings)
     assert str(cls.model_config.get("env_prefix")) == f"CAMPUS_{service.upper()}_"
+
+
+def test_the_check_connects_as_its_own_user_never_as_the_service() -> None:
+    settings = ServiceSettings.model_validate(
+        {"instance": "reid-7d9f8b-x2k4q", "mqtt": {"username": "reid", "password": "s", "client_id": "reid"}}
+    )
+    own = health.health_mqtt(settings, "health-reid", "pw")
+    assert (own.username, own.client_id, own.session_expiry_s) == ("health-reid", "health-reid", 0)
+    assert own.password is not None
+    assert own.password.get_secret_value() == "pw"
+    replica = health.health_mqtt(settings, "health-reid", "pw", per_replica=True)
+    assert replica.client_id == "health-reid.reid-7d9f8b-x2k4q"
+    legacy = health.health_mqtt(settings, None, None)  # a broker without the binding
+    assert (legacy.username, legacy.client_id) == ("reid", None)  # random id: never the service's session

@@ -5,7 +5,9 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -160,3 +162,38 @@ def test_revoking_a_camera_disables_its_users_and_is_remembered(tmp_path: Path) 
     assert later.revoked == ("cam1",)
     assert {u.name for u in later.users if u.disabled} == gone
     assert not any(name in gone for name in later.new_passwords)
+
+
+def _emqx_verdict(config: dict[str, Any], username: str, clientid: str) -> str:
+    """What the cinfo authenticator answers (a small evaluator of the two Variform forms generated)."""
+    for check in config["authentication"][0]["checks"]:
+        conditions = check["is_match"] if isinstance(check["is_match"], list) else [check["is_match"]]
+        ok = True
+        for cond in conditions:
+            if cond == "true":
+                continue
+            eq = re.fullmatch(r"str_eq\(username, '([^']*)'\)", cond)
+            rx = re.fullmatch(r"regex_match\(clientid, '([^']*)'\)", cond)
+            assert eq or rx, cond
+            ok = ok and (username == eq.group(1) if eq else re.search(rx.group(1), clientid) is not None)  # type: ignore[union-attr]
+        if ok:
+            return str(check["result"])
+    return "ignore"
+
+
+def test_emqx_authn_binds_client_ids_like_the_mosquitto_setup(tmp_path: Path) -> None:
+    auth.generate(tmp_path, ["cam1", "cam2"], revoke=["cam2"], emqx=True)
+    text = (tmp_path / "emqx_authn.conf").read_text()
+    config = json.loads(text.split("\n", 1)[1])  # after the comment line: JSON, which HOCON includes
+    chain = config["authentication"]
+    assert [a["mechanism"] for a in chain] == ["cinfo", "password_based"]
+    assert chain[1]["backend"] == "built_in_database"
+    assert chain[0]["checks"][-1] == {"is_match": "true", "result": "deny"}
+    assert _emqx_verdict(config, "reid", "reid") == "ignore"  # on to the password check
+    assert _emqx_verdict(config, "reid", "reid.reid-7d9f8b-x2k4q") == "ignore"  # a replica (pod name)
+    assert _emqx_verdict(config, "tracker-cam1", "reid") == "deny"  # the takeover
+    assert _emqx_verdict(config, "tracker-cam1", "reid.x") == "deny"
+    assert _emqx_verdict(config, "ingest", "ingest-consumer") == "deny"  # no prefix confusion
+    assert _emqx_verdict(config, "ingest", "") == "deny"
+    assert _emqx_verdict(config, "tracker-cam2", "tracker-cam2") == "deny"  # revoked
+    assert _emqx_verdict(config, "health-reid", "health-reid.reid-0") == "ignore"

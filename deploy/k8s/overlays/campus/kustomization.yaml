@@ -22,6 +22,10 @@ secretGenerator:
       - secrets/mqtt_password_config-api
       - secrets/mqtt_password_reid
       - secrets/mqtt_password_ingest
+      - secrets/mqtt_password_ingest-consumer
+      - secrets/mqtt_password_health-config-api
+      - secrets/mqtt_password_health-reid
+      - secrets/mqtt_password_health-ingest
       - secrets/config_api_database_url
       - secrets/redis_url
       - secrets/influxdb_token

@@ -14,7 +14,7 @@ name), which the broker enforces through the dynamic security plugin's per-clien
 connection and per replica: two connections never share a user.
 
 The rules come from ``acl.template`` (sections per role, placeholders ``{root}``, ``{camera}``,
-``{service}``, ``{ha}``). Outputs, in the secrets folder (``--out``):
+``{service}``, ``{instance}``, ``{ha}``). Outputs, in the secrets folder (``--out``):
 
 - ``mqtt_password_<user>``: one random password per user, **kept** when the file exists (delete a file and
   run again to rotate that password);
@@ -28,7 +28,11 @@ Run ``python deploy/mosquitto/mqtt_auth.py --out deploy/compose/secrets --camera
 dependencies beyond the standard library), then restart Mosquitto (``docker compose restart mosquitto``: the
 plugin reads its file only at start; persistent sessions and retained messages survive the restart).
 
-Revoke a stolen box: ``--revoke cam1`` (with the same ``--cameras``) records cam1 in ``mqtt_revoked``,
+With ``--emqx`` it also writes ``emqx_authn.conf``, the same client-id rule as EMQX's authentication chain
+(docs/SCALING.md).
+
+Revoke a stolen box: ``--revoke cam1`` (``--cameras`` may be left out: the cameras of the existing
+``mqtt_dynsec``; the same ``--topic-root`` as before) records cam1 in ``mqtt_revoked``,
 disables its users (and their health users) in ``mqtt_dynsec``, drops their ACL blocks and deletes
 their password files; then restart Mosquitto. docs/OPERATIONS.md has the whole step (OIDC client too).
 """

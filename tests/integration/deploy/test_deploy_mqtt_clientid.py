@@ -10,6 +10,7 @@ per-client ``clientid``), so the takeover is refused at CONNECT and the real ses
 from __future__ import annotations
 
 import asyncio
+import contextlib
 
 import pytest
 
@@ -112,4 +113,32 @@ async def test_every_user_connects_only_with_its_own_client_id(
     # an empty client id (the broker would assign one) is refused too: there is no anonymous identity
     with pytest.raises(MqttTestError, match="refused"):
         async with client(broker, user, ""):
+            pass
+
+
+async def test_no_user_can_change_the_bindings_at_run_time(broker: DeployedMosquitto) -> None:
+    """The dynamic security plugin's $CONTROL API is closed: no user (not even config-api, which may
+    publish commands) can create a client or give itself another client id while the broker runs."""
+    command = (
+        b'{"commands": [{"command": "createClient", "username": "intruder", "password": "pw"},'
+        b' {"command": "setClientId", "username": "tracker-cam1", "clientid": "reid"}]}'
+    )
+    for user in ("tracker-cam1", "config-api"):
+        async with client(broker, user, user) as admin:
+            with contextlib.suppress(MqttTestError):  # refused with a PUBACK reason code, or silently
+                await admin.publish("$CONTROL/dynamic-security/v1", command, qos=1)
+    with pytest.raises(MqttTestError, match="refused"):
+        async with TestClient(
+            "127.0.0.1",
+            broker.port,
+            username="intruder",
+            password="pw",
+            v5=True,
+            tls_context=broker.tls(),
+            timeout=ARRIVE_S,
+            client_id="intruder",
+        ):
+            pass
+    with pytest.raises(MqttTestError, match="refused"):
+        async with client(broker, ATTACKER, "reid"):
             pass

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import json
+import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -105,6 +108,95 @@ def test_generate_keeps_existing_passwords(tmp_path: Path) -> None:
     second = auth.generate(tmp_path, ["cam1"])
     assert second.new_passwords == ("ingest",)
     assert auth.password_file(tmp_path, "reid").read_text() == kept
-    passwd = (tmp_path / "mqtt_passwd").read_text().splitlines()
-    assert sorted(line.split(":")[0] for line in passwd) == sorted(u.name for u in second.users)
+    clients = json.loads((tmp_path / "mqtt_dynsec").read_text())["clients"]
+    assert sorted(c["username"] for c in clients) == sorted(u.name for u in second.users)
     assert (tmp_path.stat().st_mode & 0o777) == 0o700
+
+
+def test_every_connection_has_its_own_user_and_health_checks_theirs() -> None:
+    names = [u.name for u in auth.broker_users(["cam1"])]
+    assert names[: len(auth.campus_users(["cam1"]))] == [u.name for u in auth.campus_users(["cam1"])]
+    assert "ingest-consumer" in names
+    health = [n for n in names if n.startswith("health-")]
+    assert health == ["health-config-api", "health-reid", "health-ingest", "health-detector-cam1",
+                      "health-tracker-cam1"]  # fmt: skip
+    assert len(set(names)) == len(names)
+    assert {auth.client_id(n) for n in names} == set(names)  # one client id per user, none shared
+
+
+def test_health_users_read_their_own_heartbeat_only() -> None:
+    blocks = _blocks(auth.render_acl(auth.broker_users(["cam1"]), _template(), topic_root="campus/v1"))
+    assert blocks["health-reid"] == ["topic read campus/v1/status/reid/+"]
+    assert blocks["health-tracker-cam1"] == ["topic read campus/v1/status/tracker/cam1"]
+    assert blocks["ingest-consumer"] == blocks["ingest"][2:]  # ingest's rules without its heartbeat/commands
+
+
+def test_dynsec_binds_each_user_to_its_client_id_and_hashes_like_mosquitto() -> None:
+    users = auth.broker_users(["cam1"])
+    config = json.loads(auth.render_dynsec(users, {u.name: f"pw-{u.name}" for u in users}))
+    assert config["roles"] == []
+    assert config["groups"] == []
+    assert not any(config["defaultACLAccess"].values())  # topics: the acl_file decides alone
+    for entry in config["clients"]:
+        assert entry["clientid"] == entry["username"]
+        salt = base64.b64decode(entry["salt"])
+        digest = hashlib.pbkdf2_hmac("sha512", f"pw-{entry['username']}".encode(), salt, entry["iterations"])
+        assert base64.b64decode(entry["password"]) == digest
+        assert len(salt) == 12
+        assert "disabled" not in entry
+
+
+def test_revoking_a_camera_disables_its_users_and_is_remembered(tmp_path: Path) -> None:
+    auth.generate(tmp_path, ["cam1", "cam2"])
+    revoked = auth.generate(tmp_path, ["cam1", "cam2"], revoke=["cam1"])
+    assert revoked.revoked == ("cam1",)
+    gone = {"detector-cam1", "tracker-cam1", "health-detector-cam1", "health-tracker-cam1"}
+    clients = {c["username"]: c for c in json.loads((tmp_path / "mqtt_dynsec").read_text())["clients"]}
+    for name in gone:
+        assert clients[name]["disabled"] is True
+        assert "password" not in clients[name]
+        assert not auth.password_file(tmp_path, name).exists()
+    assert "disabled" not in clients["tracker-cam2"]
+    blocks = _blocks((tmp_path / "mqtt_acl").read_text())
+    assert gone.isdisjoint(blocks)
+    assert "tracker-cam2" in blocks
+    # a later run without --revoke (a camera added, a camera dropped from --cameras) keeps cam1 disabled
+    later = auth.generate(tmp_path, ["cam2", "cam3"])
+    assert later.revoked == ("cam1",)
+    assert {u.name for u in later.users if u.disabled} == gone
+    assert not any(name in gone for name in later.new_passwords)
+
+
+def _emqx_verdict(config: dict[str, Any], username: str, clientid: str) -> str:
+    """What the cinfo authenticator answers (a small evaluator of the two Variform forms generated)."""
+    for check in config["authentication"][0]["checks"]:
+        conditions = check["is_match"] if isinstance(check["is_match"], list) else [check["is_match"]]
+        ok = True
+        for cond in conditions:
+            if cond == "true":
+                continue
+            eq = re.fullmatch(r"str_eq\(username, '([^']*)'\)", cond)
+            rx = re.fullmatch(r"regex_match\(clientid, '([^']*)'\)", cond)
+            assert eq or rx, cond
+            ok = ok and (username == eq.group(1) if eq else re.search(rx.group(1), clientid) is not None)  # type: ignore[union-attr]
+        if ok:
+            return str(check["result"])
+    return "ignore"
+
+
+def test_emqx_authn_binds_client_ids_like_the_mosquitto_setup(tmp_path: Path) -> None:
+    auth.generate(tmp_path, ["cam1", "cam2"], revoke=["cam2"], emqx=True)
+    text = (tmp_path / "emqx_authn.conf").read_text()
+    config = json.loads(text.split("\n", 1)[1])  # after the comment line: JSON, which HOCON includes
+    chain = config["authentication"]
+    assert [a["mechanism"] for a in chain] == ["cinfo", "password_based"]
+    assert chain[1]["backend"] == "built_in_database"
+    assert chain[0]["checks"][-1] == {"is_match": "true", "result": "deny"}
+    assert _emqx_verdict(config, "reid", "reid") == "ignore"  # on to the password check
+    assert _emqx_verdict(config, "reid", "reid.reid-7d9f8b-x2k4q") == "ignore"  # a replica (pod name)
+    assert _emqx_verdict(config, "tracker-cam1", "reid") == "deny"  # the takeover
+    assert _emqx_verdict(config, "tracker-cam1", "reid.x") == "deny"
+    assert _emqx_verdict(config, "ingest", "ingest-consumer") == "deny"  # no prefix confusion
+    assert _emqx_verdict(config, "ingest", "") == "deny"
+    assert _emqx_verdict(config, "tracker-cam2", "tracker-cam2") == "deny"  # revoked
+    assert _emqx_verdict(config, "health-reid", "health-reid.reid-0") == "ignore"

@@ -8,8 +8,8 @@ handoff over its camera's limits (size, rate: ``campus_reid.core.limits``) is co
 Redis. For an exit it stores the gallery (TTL = its camera's configured retention, not the message's). For
 an entry it matches against the lines its camera's config associates with its line, claims the winner
 atomically in Redis, logs the decision with its scores (DEBUG), records the outcome (so a redelivered
-entry gets the same answer) and publishes ``identity`` to the entering camera. An entry that matches nothing keeps its
-own global id (``matched=False``). Stateless apart from Redis.
+entry gets the same answer) and publishes ``identity`` to the entering camera. An entry that matches
+nothing keeps its own global id (``matched=False``). Stateless apart from Redis.
 
 At-least-once: a handoff is acknowledged to the broker only after its outcome is in Redis (an exit stored)
 or published (an entry's identity), or after it was skipped as bad; one that was queued or being handled when

@@ -39,6 +39,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from campus_shared.errors import CampusError
 from campus_shared.mqtt import LastWill, MqttBus, MqttSettings
+from campus_shared.redaction import MaskingFormatter, mask_urls_in
 from campus_shared.schemas.v1 import CommandMessage, StatusMessage
 from campus_shared.topics import ALL_INSTANCES, Topic, TopicTree
 
@@ -549,18 +550,16 @@ def service_main(
     try:
         settings = load_settings(settings_cls)
     except CampusError as exc:
-        print(f"campus_{name.replace('-', '_')}: {exc}", file=sys.stderr)
+        print(f"campus_{name.replace('-', '_')}: {mask_urls_in(str(exc))}", file=sys.stderr)
         return 2
-    logging.basicConfig(
-        level=settings.log_level,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-        stream=sys.stderr,
-    )
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(MaskingFormatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logging.basicConfig(level=settings.log_level, handlers=[handler])
     problems = check(settings) if check else []
     if args.check_config:
         print(json.dumps(_redacted(settings), indent=2, default=str))
         for problem in problems:
-            print(f"problem: {problem}", file=sys.stderr)
+            print(f"problem: {mask_urls_in(problem)}", file=sys.stderr)
         return 2 if problems else 0
     if problems:
         for problem in problems:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Literal
 
+from campus_shared.redaction import SecretUrl
 from campus_shared.runtime import ServiceSettings
-from pydantic import BaseModel, ConfigDict, Field, SecretStr
+from pydantic import BaseModel, ConfigDict, Field
 from pydantic_settings import SettingsConfigDict
 
 SERVICE_NAME = "config-api"
@@ -45,15 +46,15 @@ class ConfigApiSettings(ServiceSettings):
         env_prefix="CAMPUS_CONFIG_API_", env_nested_delimiter="__", extra="forbid", frozen=True
     )
 
-    database_url: SecretStr = Field(
-        SecretStr("sqlite+aiosqlite:///./campus_config.db"),
+    database_url: SecretUrl = Field(
+        SecretUrl("sqlite+aiosqlite:///./campus_config.db"),
         description="SQLAlchemy async URL: sqlite+aiosqlite:///FILE or postgresql+asyncpg://USER@HOST/DB",
     )
     sqlite_synchronous: Literal["FULL", "NORMAL"] = Field(
         "FULL",
         description="SQLite only: FULL fsyncs every commit; NORMAL is faster, may lose the last changes",
     )
-    redis_url: SecretStr = Field(SecretStr("redis://127.0.0.1:6379/0"), description="status and counts")
+    redis_url: SecretUrl = Field(SecretUrl("redis://127.0.0.1:6379/0"), description="status and counts")
     redis_prefix: str = Field("campus", pattern=r"^[A-Za-z0-9_:-]{1,40}$", description="key prefix")
     http_host: str = Field("127.0.0.1", description="address the REST API listens on")
     http_port: int = Field(8080, ge=0, le=65535, description="port (0: any free port)")

@@ -27,6 +27,7 @@ from campus_shared.codec import encode_embeddings
 from campus_shared.config import PERSON_CLASS, CameraConfig
 from campus_shared.errors import CampusError, ConfigError
 from campus_shared.live_config import ConfigFollower, subscribe_config
+from campus_shared.redaction import mask_url, mask_urls_in
 from campus_shared.runtime import RateMeter, ServiceContext, StatusFields, next_or_stop, utc_now
 from campus_shared.schemas.v1 import CommandMessage, Detection, DetectionsMessage, SnapshotMessage
 
@@ -137,7 +138,7 @@ class DetectionWorker:
         return EmbedBudget(cfg, handoff_lines=lines)
 
     def source_spec(self, config: CameraConfig) -> str:
-        spec = self.settings.source or config.source
+        spec = self.settings.source.get_secret_value() if self.settings.source else config.source
         if not spec:
             raise ConfigError("no video source: set CAMPUS_DETECTOR_SOURCE or the camera config's source")
         return spec
@@ -188,7 +189,7 @@ class DetectionWorker:
             )
             self.fps = source.fps
             motion = CameraMotionEstimator()
-            log.info("reading %s at %.1f fps", spec, source.fps)
+            log.info("reading %s at %.1f fps", mask_url(spec), source.fps)
             reopen = False
             try:
                 for frame in source:
@@ -206,7 +207,7 @@ class DetectionWorker:
             finally:
                 source.close()
             if not reopen:
-                log.info("source %s ended", spec)
+                log.info("source %s ended", mask_url(spec))
                 return
 
     def _process(self, frame: Frame, motion: CameraMotionEstimator) -> FrameResult:
@@ -314,7 +315,7 @@ class DetectorService:
         errors = {}
         error = self.follower.error or self.worker.error
         if error:
-            errors[self.settings.camera_id] = error
+            errors[self.settings.camera_id] = mask_urls_in(error)
         return StatusFields(
             cameras=(self.settings.camera_id,),
             config_revisions={self.settings.camera_id: self.worker.config.revision},

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from campus_shared.paths import default_models_dir
+from campus_shared.redaction import SecretUrl
 from campus_shared.runtime import ServiceSettings
 from pydantic import Field, field_validator
 from pydantic_settings import SettingsConfigDict
@@ -20,7 +21,10 @@ class DetectorServiceSettings(ServiceSettings):
     camera_id: str = Field(
         "cam1", pattern=r"^[a-z0-9][a-z0-9_-]{0,62}$", description="the camera this box serves"
     )
-    source: str | None = Field(None, description="video source; overrides the camera config's source")
+    source: SecretUrl | None = Field(
+        None,
+        description="video source; overrides the camera config's source (shown with its password masked)",
+    )
     models_dir: Path = Field(default_factory=default_models_dir, description="folder of the ONNX models")
     config_file: Path | None = Field(
         None, description="CameraConfig JSON used until the config service sends one"

@@ -12,8 +12,8 @@ from campus_reid.settings import ReidServiceSettings
 
 def _check(settings: ReidServiceSettings) -> list[str]:
     problems = []
-    if not settings.redis_url.startswith(("redis://", "rediss://", "unix://")):
-        problems.append(f"CAMPUS_REID_REDIS_URL is not a redis:// URL: {settings.redis_url!r}")
+    if not settings.redis_url.get_secret_value().startswith(("redis://", "rediss://", "unix://")):
+        problems.append(f"CAMPUS_REID_REDIS_URL is not a redis:// URL: '{settings.redis_url}'")
     if settings.share_group is not None and not settings.share_group.replace("-", "").isalnum():
         problems.append(f"CAMPUS_REID_SHARE_GROUP must be letters, digits and '-': {settings.share_group!r}")
     return problems

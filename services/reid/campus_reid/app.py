@@ -106,7 +106,9 @@ class ReidService:
         store = self._store
         if store is None:
             self._own_store = RedisGalleryStore.from_url(
-                self.settings.redis_url, self.settings.redis_prefix, self.settings.redis_timeout_s
+                self.settings.redis_url.get_secret_value(),
+                self.settings.redis_prefix,
+                self.settings.redis_timeout_s,
             )
             store = self._own_store
         try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from campus_shared.config import ReidSettings
+from campus_shared.redaction import SecretUrl
 from campus_shared.runtime import ServiceSettings
 from pydantic import Field
 from pydantic_settings import SettingsConfigDict
@@ -18,7 +19,10 @@ class ReidServiceSettings(ServiceSettings):
         env_prefix="CAMPUS_REID_", env_nested_delimiter="__", extra="forbid", frozen=True
     )
 
-    redis_url: str = Field("redis://127.0.0.1:6379/0", description="the gallery store")
+    redis_url: SecretUrl = Field(
+        SecretUrl("redis://127.0.0.1:6379/0"),
+        description="the gallery store (shown with its password masked)",
+    )
     redis_prefix: str = Field(DEFAULT_PREFIX, min_length=1, max_length=100, description="Redis key prefix")
     redis_timeout_s: float = Field(2.0, gt=0, description="socket timeout of every Redis call")
     share_group: str | None = Field(

@@ -18,7 +18,7 @@ def test_nested_settings_from_the_environment(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setenv("CAMPUS_INGEST_HA__ENABLED", "false")
     monkeypatch.setenv("CAMPUS_INGEST_INSTANCE", "a1")
     settings = load_settings(IngestSettings)
-    assert settings.influx.url == "http://influx:8086"
+    assert settings.influx.url.get_secret_value() == "http://influx:8086"
     assert settings.spool_max_bytes == 1000
     assert not settings.ha.enabled
     assert settings.consumer_id == "campus-ingest-a1-consumer"

@@ -10,6 +10,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from campus_shared.redaction import MaskingFormatter
+
 from campus_tools.demo.observer import print_summary
 from campus_tools.demo.run import DemoError, run_demo
 
@@ -40,11 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.WARNING if args.headless else logging.INFO,
-        format="%(levelname)s %(name)s: %(message)s",
-        stream=sys.stderr,
-    )
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(MaskingFormatter("%(levelname)s %(name)s: %(message)s"))  # --real: URLs masked
+    logging.basicConfig(level=logging.WARNING if args.headless else logging.INFO, handlers=[handler])
     try:
         summary = asyncio.run(run_demo(args))
     except DemoError as exc:

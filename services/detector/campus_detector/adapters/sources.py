@@ -26,6 +26,7 @@ from typing import Protocol, Self
 import cv2
 import numpy as np
 import numpy.typing as npt
+from campus_shared.redaction import mask_url, mask_urls_in
 
 from campus_detector.core.errors import DetectorError
 
@@ -147,7 +148,9 @@ class _QueuedFileSource:
             item = self._queue.get()
             if item is _END:
                 if self._error is not None:
-                    raise DetectorError(f"reading the source failed: {self._error}") from self._error
+                    raise DetectorError(
+                        f"reading the source failed: {mask_urls_in(str(self._error))}"
+                    ) from self._error
                 return
             assert isinstance(item, Frame)
             if self._realtime:
@@ -280,7 +283,8 @@ class LiveSource:
         self._factory: CaptureFactory = capture_factory or (lambda: _open_live(target))
         self._capture = self._factory()
         if not self._capture.isOpened():
-            raise DetectorError(f"OpenCV cannot open the live source {target!r}")
+            shown = mask_url(target) if isinstance(target, str) else str(target)
+            raise DetectorError(f"OpenCV cannot open the live source '{shown}'")
         stream_fps = float(self._capture.get(cv2.CAP_PROP_FPS) or 0.0)
         self._fps = fps or (stream_fps if stream_fps > 0 else FALLBACK_FPS)
         self._lock = threading.Condition()

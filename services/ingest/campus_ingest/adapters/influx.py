@@ -16,6 +16,7 @@ import zlib
 from typing import Protocol
 
 import aiohttp
+from campus_shared.redaction import SecretUrl, mask_urls_in
 from influxdb_client.client.influxdb_client_async import InfluxDBClientAsync
 from influxdb_client.rest import ApiException
 from influxdb_client.service.write_service import WriteService
@@ -47,7 +48,7 @@ class InfluxSettings(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    url: str = "http://127.0.0.1:8086"
+    url: SecretUrl = Field(SecretUrl("http://127.0.0.1:8086"), description="shown with any password masked")
     token: SecretStr = SecretStr("")
     org: str = "campus"
     bucket: str = "campus"
@@ -68,7 +69,7 @@ class InfluxSink:
     def __init__(self, settings: InfluxSettings) -> None:
         self.settings = settings
         self._client = InfluxDBClientAsync(
-            url=settings.url,
+            url=settings.url.get_secret_value(),
             token=settings.token.get_secret_value(),
             org=settings.org,
             timeout=int(settings.timeout_s * 1000),
@@ -98,7 +99,9 @@ class InfluxSink:
                 raise SinkUnavailableError(f"influxdb answered {status}: {exc.reason}") from exc
             raise SinkRejectedError(f"influxdb refused the batch ({status}): {str(exc.body)[:300]}") from exc
         except (aiohttp.ClientError, TimeoutError, OSError) as exc:
-            raise SinkUnavailableError(f"influxdb not reachable at {self.settings.url}: {exc!r}") from exc
+            raise SinkUnavailableError(
+                f"influxdb not reachable at {self.settings.url}: {mask_urls_in(repr(exc))}"
+            ) from exc
 
     async def close(self) -> None:
         await self._client.close()  # type: ignore[no-untyped-call]

@@ -12,6 +12,7 @@ from typing import Any, Protocol
 
 import redis.asyncio as aioredis
 from campus_shared.live_aggregates import DEFAULT_PREFIX
+from campus_shared.redaction import SecretUrl
 from pydantic import BaseModel, ConfigDict, Field
 from redis.exceptions import RedisError
 
@@ -40,7 +41,9 @@ class RedisSettings(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    url: str = "redis://127.0.0.1:6379/0"
+    url: SecretUrl = Field(
+        SecretUrl("redis://127.0.0.1:6379/0"), description="shown with its password masked"
+    )
     prefix: str = DEFAULT_PREFIX
     timeout_s: float = Field(5.0, gt=0)
 
@@ -95,7 +98,7 @@ class RedisLiveStore:
     def __init__(self, settings: RedisSettings, keys: Keys) -> None:
         self.keys = keys
         self._redis: aioredis.Redis[str] = aioredis.Redis.from_url(
-            settings.url,
+            settings.url.get_secret_value(),
             decode_responses=True,
             socket_timeout=settings.timeout_s,
             socket_connect_timeout=settings.timeout_s,

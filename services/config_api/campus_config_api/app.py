@@ -29,6 +29,7 @@ from campus_config_api.adapters.bus import (
     status_listener,
     tracks_listener,
 )
+from campus_config_api.adapters.http_server import HttpLimits, HttpLimitStats, limited_h11
 from campus_config_api.adapters.live import LiveState
 from campus_config_api.adapters.live_readers import IngestLiveReader, SelfLiveReader
 from campus_config_api.adapters.oidc import OidcVerifier
@@ -80,9 +81,10 @@ class ConfigApiService:
     http_port: int | None = None
     _outbox: Outbox | None = None
     _started: asyncio.Event = field(default_factory=asyncio.Event)
+    http_stats: HttpLimitStats = field(default_factory=HttpLimitStats)
 
     def status_fields(self) -> StatusFields:
-        stats: dict[str, float] = {}
+        stats: dict[str, float] = self.http_stats.as_stats()
         if self._outbox is not None:
             stats["configs_published"] = float(self._outbox.published)
             stats["config_publish_failures"] = float(self._outbox.failures)
@@ -108,6 +110,11 @@ class ConfigApiService:
     async def run(self, ctx: ServiceContext) -> None:
         s = self.settings
         async with self._adapters(ctx) as (app, outbox, subs_tasks):
+            limits = HttpLimits(
+                max_head_bytes=s.http_max_header_bytes,
+                head_timeout_s=s.http_header_timeout_s,
+                max_connections=s.http_max_connections,
+            )
             config = uvicorn.Config(
                 app,
                 host=s.http_host,
@@ -117,6 +124,11 @@ class ConfigApiService:
                 lifespan="off",
                 timeout_graceful_shutdown=int(HTTP_SHUTDOWN_S),
                 server_header=False,
+                # h11, not httptools: httptools has no head size limit (docs/SECURITY.md, "HTTP limits")
+                http=limited_h11(limits, self.http_stats),
+                h11_max_incomplete_event_size=s.http_max_header_bytes,
+                timeout_keep_alive=s.http_keep_alive_s,
+                ws="none",  # the API has no WebSocket route
             )
             server = _HttpServer(config)
             async with asyncio.TaskGroup() as tg:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 from collections.abc import Sequence
@@ -172,35 +173,72 @@ class SecurityHeadersMiddleware:
         await self.app(scope, receive, send_with_headers)
 
 
+async def _send_problem(send: Send, status: int, title: str, slug: str, detail: str, instance: str) -> None:
+    """A problem-details answer from plain ASGI middleware (before the app, so no FastAPI response)."""
+    body = json.dumps(
+        {
+            "type": PROBLEM_BASE + slug,
+            "title": title,
+            "status": status,
+            "detail": detail,
+            "instance": instance,
+        }
+    ).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", PROBLEM_JSON.encode()),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
+
+
+class HeaderCountLimitMiddleware:
+    """Refuses a request with more than ``max_headers`` header fields with 431 (the head's size in bytes is
+    bounded earlier, by the HTTP protocol: ``campus_config_api.adapters.http_server``)."""
+
+    def __init__(self, app: ASGIApp, max_headers: int) -> None:
+        self.app = app
+        self.max_headers = max_headers
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and len(scope.get("headers", ())) > self.max_headers:
+            await _send_problem(
+                send,
+                431,
+                "Request header fields too large",
+                "too-many-headers",
+                f"requests are limited to {self.max_headers} header fields",
+                scope.get("path", ""),
+            )
+            return
+        await self.app(scope, receive, send)
+
+
 class BodySizeLimitMiddleware:
     """Refuses request bodies over ``max_bytes`` with 413 (by Content-Length, and by counting for chunked
-    bodies), before the application reads them."""
+    bodies), before the application reads them; a body not received within ``timeout_s`` (a slow client
+    holding a connection) is answered 408."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, timeout_s: float | None = None) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.timeout_s = timeout_s
 
     async def _refuse(self, scope: Scope, send: Send) -> None:
-        body = json.dumps(
-            {
-                "type": PROBLEM_BASE + "too-large",
-                "title": "Content too large",
-                "status": 413,
-                "detail": f"request bodies are limited to {self.max_bytes} bytes",
-                "instance": scope.get("path", ""),
-            }
-        ).encode()
-        await send(
-            {
-                "type": "http.response.start",
-                "status": 413,
-                "headers": [
-                    (b"content-type", PROBLEM_JSON.encode()),
-                    (b"content-length", str(len(body)).encode()),
-                ],
-            }
+        await _send_problem(
+            send,
+            413,
+            "Content too large",
+            "too-large",
+            f"request bodies are limited to {self.max_bytes} bytes",
+            scope.get("path", ""),
         )
-        await send({"type": "http.response.body", "body": body})
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -216,21 +254,21 @@ class BodySizeLimitMiddleware:
                     await self._refuse(scope, send)
                     return
         # Buffer the (bounded) body so an oversized chunked upload is refused before the app starts.
-        chunks: list[bytes] = []
-        size = 0
-        more = True
-        while more:
-            message = await receive()
-            if message["type"] == "http.disconnect":
-                return
-            chunk = message.get("body", b"")
-            size += len(chunk)
-            if size > self.max_bytes:
-                await self._refuse(scope, send)
-                return
-            chunks.append(chunk)
-            more = bool(message.get("more_body", False))
-        body = b"".join(chunks)
+        try:
+            async with asyncio.timeout(self.timeout_s):
+                body = await self._read_body(scope, receive, send)
+        except TimeoutError:
+            await _send_problem(
+                send,
+                408,
+                "Request timeout",
+                "body-timeout",
+                f"the request body did not arrive within {self.timeout_s:g} s",
+                scope.get("path", ""),
+            )
+            return
+        if body is None:
+            return
         replayed = False
 
         async def replay() -> Message:
@@ -241,3 +279,21 @@ class BodySizeLimitMiddleware:
             return await receive()
 
         await self.app(scope, replay, send)
+
+    async def _read_body(self, scope: Scope, receive: Receive, send: Send) -> bytes | None:
+        """The whole body, or None once refused (413 sent) or the client went away."""
+        chunks: list[bytes] = []
+        size = 0
+        more = True
+        while more:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return None
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                await self._refuse(scope, send)
+                return None
+            chunks.append(chunk)
+            more = bool(message.get("more_body", False))
+        return b"".join(chunks)

@@ -61,6 +61,25 @@ class ConfigApiSettings(ServiceSettings):
     oidc: OidcSettings = OidcSettings()
     cors_origins: tuple[str, ...] = Field((), description="browser origins allowed to call the API")
     max_body_bytes: int = Field(1_048_576, ge=1024, description="largest request body accepted")
+    # HTTP limits (docs/SECURITY.md, "HTTP limits"): what one client may hold of the server
+    http_max_header_bytes: int = Field(
+        32_768, ge=4096, le=1_048_576, description="largest request head (request line + headers): 431 beyond"
+    )
+    http_max_headers: int = Field(
+        100, ge=16, le=1000, description="most header fields in a request: 431 beyond"
+    )
+    http_header_timeout_s: float = Field(
+        10.0, gt=0.0, le=300.0, description="a request head must arrive within this (408 and closed beyond)"
+    )
+    http_body_timeout_s: float = Field(
+        30.0, gt=0.0, le=600.0, description="a request body must arrive within this (408 beyond)"
+    )
+    http_keep_alive_s: int = Field(
+        5, ge=1, le=300, description="an idle kept-alive connection is closed after this"
+    )
+    http_max_connections: int = Field(
+        512, ge=1, le=65_536, description="open connections at a time; one beyond is closed at once"
+    )
     status_expiry_s: int = Field(3600, ge=10, description="a service's status is forgotten after this")
     publish_retry_s: float = Field(1.0, gt=0.0, description="outbox retry period while the broker is away")
     publish_retry_max_s: float = Field(15.0, gt=0.0, description="longest outbox backoff")

@@ -20,6 +20,7 @@ from campus_config_api.api import (
 from campus_config_api.api.deps import AppDeps, bind_context
 from campus_config_api.http import (
     BodySizeLimitMiddleware,
+    HeaderCountLimitMiddleware,
     SecurityHeadersMiddleware,
     install_problem_handlers,
 )
@@ -62,7 +63,10 @@ def create_app(settings: ConfigApiSettings, deps: AppDeps) -> FastAPI:
         app.include_router(router)
     if settings.web_enabled:
         mount_web(app, settings)  # the admin SPA's static files (public)
-    app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(
+        BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes, timeout_s=settings.http_body_timeout_s
+    )
+    app.add_middleware(HeaderCountLimitMiddleware, max_headers=settings.http_max_headers)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

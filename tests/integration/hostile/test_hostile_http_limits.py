@@ -9,6 +9,7 @@ unauthenticated sockets sending endless headers raised the API's resident memory
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import threading
 import uuid
@@ -34,8 +35,8 @@ MAX_HEAD_BYTES = 32_768
 CUT_OFF_WAIT_S = 30.0
 #: The memory attack: sockets, and bytes of header lines each one sends (reconnecting when cut off).
 ATTACK_SOCKETS, ATTACK_BYTES_PER_SOCKET = 4, 24 * 1024 * 1024
-#: Peak resident memory the attack may add to the API process (before the fix it added far more).
-RSS_GROWTH_BOUND_KB = 48 * 1024
+#: Peak resident memory the attack may add to the API process (about 0.05 MB now; 78 MB before the fix).
+RSS_GROWTH_BOUND_KB = 16 * 1024
 
 
 @dataclass(frozen=True)
@@ -98,10 +99,8 @@ def _answer(sock: socket.socket) -> bytes:
 def _send_head(api: Api, head: bytes) -> bytes:
     """Send one request head and return the answer (b"" if the connection was closed or reset first)."""
     with api.connect() as sock:
-        try:
+        with contextlib.suppress(BrokenPipeError, ConnectionResetError):
             sock.sendall(head)
-        except (BrokenPipeError, ConnectionResetError):
-            pass
         return _answer(sock)
 
 
@@ -156,7 +155,9 @@ def test_a_head_sent_slowly_is_cut_off(api: Api) -> None:
             answer.append(data)
             return not data or data.startswith(b"HTTP/1.1 408")
 
-        eventually(cut_off, what="the server cuts the slow head off", timeout_s=CUT_OFF_WAIT_S, interval_s=0.0)
+        eventually(
+            cut_off, what="the server cuts the slow head off", timeout_s=CUT_OFF_WAIT_S, interval_s=0.0
+        )
     assert closed.is_set() or _status(b"".join(answer)) in (408, None), answer
 
 

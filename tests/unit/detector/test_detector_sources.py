@@ -131,7 +131,9 @@ def test_live_source_keeps_newest_and_counts_drops() -> None:
         gate.release()
 
 
-def test_live_source_reopens_a_stream_that_fails_and_reports_frame_age() -> None:
+def test_live_source_reopens_a_stream_that_fails_and_reports_frame_age(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
     gate = threading.Semaphore(0)
     opened: list[_FakeCapture] = []
 
@@ -139,7 +141,7 @@ def test_live_source_reopens_a_stream_that_fails_and_reports_frame_age() -> None
         opened.append(_FakeCapture(1, gate))  # one frame, then read() fails (as after a read timeout)
         return opened[-1]
 
-    source = LiveSource("http://example.invalid/mjpeg", capture_factory=factory)  # type: ignore[arg-type]
+    source = LiveSource("http://cam:s3cr3t-Pw@example.invalid/mjpeg", capture_factory=factory)  # type: ignore[arg-type]
     try:
         assert source.last_frame_age_s >= 0.0
         gate.release()  # frame 1 of the first connection
@@ -154,6 +156,9 @@ def test_live_source_reopens_a_stream_that_fails_and_reports_frame_age() -> None
             waiter.wait(0.05)
         assert source.reopens == 1
         assert len(opened) == 2
+        eventually(lambda: "reopened (1)" in caplog.text, what="the reopen is logged", interval_s=0.01)
+        assert "http://cam:***@example.invalid/mjpeg" in caplog.text
+        assert "s3cr3t-Pw" not in caplog.text
     finally:
         source.close()
         for _ in range(3):

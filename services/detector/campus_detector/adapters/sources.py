@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import logging
 import queue
 import threading
 import time
@@ -30,12 +31,16 @@ from campus_shared.redaction import mask_url, mask_urls_in
 
 from campus_detector.core.errors import DetectorError
 
+log = logging.getLogger(__name__)
+
 #: Frames decoded ahead of the consumer for file sources.
 FILE_QUEUE_FRAMES = 4
 #: Frame rate assumed when a file does not say (frames per second).
 FALLBACK_FPS = 25.0
 #: Seconds a live source waits before reopening a stream that stopped delivering.
 LIVE_REOPEN_DELAY_S = 1.0
+#: Reopens of a live source that are logged (then every 100th): a long outage does not flood the log.
+LIVE_REOPENS_LOGGED = 3
 #: Milliseconds OpenCV may take to open a live stream, and to wait for one frame of an open stream, before
 #: giving up (a stream that stalls with its connection open is then reopened instead of blocking for
 #: FFmpeg's default 30 s).
@@ -280,11 +285,11 @@ class LiveSource:
         self, target: str | int, fps: float | None = None, capture_factory: CaptureFactory | None = None
     ) -> None:
         self.target = target
+        self._shown = mask_url(target) if isinstance(target, str) else str(target)
         self._factory: CaptureFactory = capture_factory or (lambda: _open_live(target))
         self._capture = self._factory()
         if not self._capture.isOpened():
-            shown = mask_url(target) if isinstance(target, str) else str(target)
-            raise DetectorError(f"OpenCV cannot open the live source '{shown}'")
+            raise DetectorError(f"OpenCV cannot open the live source '{self._shown}'")
         stream_fps = float(self._capture.get(cv2.CAP_PROP_FPS) or 0.0)
         self._fps = fps or (stream_fps if stream_fps > 0 else FALLBACK_FPS)
         self._lock = threading.Condition()
@@ -317,6 +322,8 @@ class LiveSource:
                     break
                 self._capture = self._factory()
                 self.reopens += 1
+                if self.reopens <= LIVE_REOPENS_LOGGED or self.reopens % 100 == 0:
+                    log.warning("live source %s stopped delivering; reopened (%d)", self._shown, self.reopens)
                 continue
             with self._lock:
                 self._latest = _stamp(self._captured, np.asarray(image, dtype=np.uint8))

@@ -28,7 +28,7 @@ def _check(settings: DetectorServiceSettings) -> list[str]:
             verify_model(settings.models_dir / model)
         except (AssetError, CampusError) as exc:
             problems.append(str(exc))
-    spec = settings.source or config.source
+    spec = settings.source.get_secret_value() if settings.source is not None else config.source
     if not spec:
         problems.append("no video source: set CAMPUS_DETECTOR_SOURCE or the camera config's source")
     elif (problem := _file_source_problem(spec)) is not None:

@@ -51,10 +51,10 @@ def client(
 
 async def test_a_camera_cannot_take_over_reids_persistent_session(broker: DeployedMosquitto) -> None:
     root = broker.topic_root
-    handoffs = f"{root}/reid/handoffs"
+    handoffs = f"{root}/cameras/cam1/handoffs"
     # reid's persistent session with its shared subscription, then reid goes away (a restart)
     async with client(broker, "reid", "reid", clean_start=False, session_expiry_s=600) as reid:
-        await reid.subscribe(f"$share/reid/{handoffs}", qos=1)
+        await reid.subscribe(f"$share/reid/{root}/cameras/+/handoffs", qos=1)
     async with client(broker, ATTACKER, "tracker-cam1") as tracker:
         await tracker.publish(handoffs, b"queued-while-reid-restarts", qos=1)
     # the stolen box asks for reid's session: refused at CONNECT

@@ -79,12 +79,12 @@ def revoke(broker: DeployedMosquitto, camera: str) -> str:
 
 async def test_a_revoked_camera_is_refused_and_the_others_keep_working(broker: DeployedMosquitto) -> None:
     root = broker.topic_root
-    handoffs = f"{root}/reid/handoffs"
+    handoffs = f"{root}/cameras/+/handoffs"  # reid's filter; each camera writes only its own
     passwords = {user: broker.password(user) for user in (*REVOKED, *KEPT)}
     async with client(broker, "reid", passwords["reid"], clean_start=False, expiry_s=600) as reid:
         await reid.subscribe(f"$share/reid/{handoffs}", qos=1)
     async with client(broker, "tracker-cam1", passwords["tracker-cam1"]) as stolen:
-        await stolen.publish(handoffs, b"before-revocation", qos=1)
+        await stolen.publish(f"{root}/cameras/cam1/handoffs", b"before-revocation", qos=1)
 
         output = revoke(broker, "cam1")
         assert "revoked cameras (users disabled): cam1" in output
@@ -109,7 +109,7 @@ async def test_a_revoked_camera_is_refused_and_the_others_keep_working(broker: D
         async with asyncio.timeout(ARRIVE_S):
             assert (await anext(reid.messages)).payload == b"before-revocation"
         async with client(broker, "tracker-cam2", passwords["tracker-cam2"]) as tracker2:
-            await tracker2.publish(handoffs, b"after-revocation", qos=1)
+            await tracker2.publish(f"{root}/cameras/cam2/handoffs", b"after-revocation", qos=1)
         async with asyncio.timeout(ARRIVE_S):
             assert (await anext(reid.messages)).payload == b"after-revocation"
 

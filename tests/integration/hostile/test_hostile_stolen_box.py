@@ -83,6 +83,7 @@ def broker_settings(broker: DeployedMosquitto, user: str, **extra: Any) -> MqttS
         port=broker.port,
         username=user,
         password=SecretStr(broker.password(user)),
+        client_id=extra.pop("client_id", user),  # the broker binds each user to its own client id
         tls_ca_file=str(broker.secrets / "mqtt_ca_cert"),
         topic_root=broker.topic_root,
         reconnect_min_s=0.1,
@@ -97,6 +98,7 @@ async def connect(broker: DeployedMosquitto, user: str) -> AsyncIterator[TestCli
         broker.port,
         username=user,
         password=broker.password(user),
+        client_id=user,  # the broker binds each user to its own client id
         v5=True,
         tls_context=broker.tls(),
         timeout=ARRIVE_S,

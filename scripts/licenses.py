@@ -17,7 +17,9 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.metadata as md
+import importlib.util
 import re
 import sys
 from collections.abc import Iterable, Sequence
@@ -98,11 +100,37 @@ def installed_packages(distributions: Iterable[md.Distribution] | None = None) -
     return sorted(seen.values(), key=lambda p: p.name.lower())
 
 
+#: JavaScript and CSS served to browsers from a Python package (the config API's /docs and /redoc): file
+#: in ``fastapi_offline/static``, the npm package it is a build of, its version and licence.
+BUNDLED_WEB_ASSETS: tuple[tuple[str, str, str, str], ...] = (
+    ("swagger-ui-bundle.js", "swagger-ui-dist", "5.32.6", "Apache-2.0"),
+    ("swagger-ui.css", "swagger-ui-dist", "5.32.6", "Apache-2.0"),
+    ("redoc.standalone.js", "redoc", "2.5.3", "MIT"),
+    ("favicon.png", "fastapi-offline", "1.7.7", "MIT"),
+)
+
+
+def bundled_web_assets() -> list[tuple[str, str, str, str, str]]:
+    """``BUNDLED_WEB_ASSETS`` with each installed file's sha256 (``not installed`` when it is missing)."""
+    spec = importlib.util.find_spec("fastapi_offline")
+    folder = Path(spec.origin).parent / "static" if spec is not None and spec.origin else None
+    out = []
+    for file, package, version, licence in BUNDLED_WEB_ASSETS:
+        path = folder / file if folder is not None else None
+        digest = hashlib.sha256(path.read_bytes()).hexdigest() if path and path.is_file() else "not installed"
+        out.append((file, package, version, licence, digest))
+    return out
+
+
 def _cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-def render(packages: Sequence[PackageLicence], models: Sequence[ModelAsset]) -> str:
+def render(
+    packages: Sequence[PackageLicence],
+    models: Sequence[ModelAsset],
+    web_assets: Sequence[tuple[str, str, str, str, str]] = (),
+) -> str:
     """The markdown report (deterministic: no dates, sorted rows, so ``--check`` can compare it)."""
     lines = [
         "# Licences of dependencies and models",
@@ -141,6 +169,21 @@ def render(packages: Sequence[PackageLicence], models: Sequence[ModelAsset]) -> 
         f"{' **(copyleft)**' if p.copyleft else ''} | {p.source} |"
         for p in packages
     ]
+    if web_assets:
+        lines += [
+            "",
+            "## Bundled web assets",
+            "",
+            "Served by the config API's `/docs` and `/redoc` from the `fastapi-offline` wheel (no CDN);",
+            "the files are the npm builds, byte for byte. Check after a `fastapi-offline` upgrade and update",
+            "`BUNDLED_WEB_ASSETS` in scripts/licenses.py.",
+            "",
+            "| file | npm package | version | licence | sha256 |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| `{f}` | {pkg} | {ver} | {lic} | `{digest}` |" for f, pkg, ver, lic, digest in web_assets
+        ]
     copyleft = [p for p in packages if p.copyleft]
     unknown = [p for p in packages if p.licence == UNKNOWN]
     lines += ["", "## To review", ""]
@@ -162,7 +205,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="output file, or - for stdout")
     parser.add_argument("--check", action="store_true", help="exit 1 if the output file differs")
     args = parser.parse_args(argv)
-    text = render(installed_packages(), MODELS)
+    text = render(installed_packages(), MODELS, bundled_web_assets())
     if args.out == "-":
         sys.stdout.write(text)
         return 0

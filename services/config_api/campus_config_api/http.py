@@ -21,7 +21,7 @@ log = logging.getLogger(__name__)
 PROBLEM_JSON = "application/problem+json"
 PROBLEM_BASE = "urn:campustrack:problem:"
 
-#: Headers on every answer. The strict CSP is relaxed only for the interactive docs page.
+#: Headers on every answer. The strict CSP is relaxed only for the interactive docs pages (local files).
 SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
     (b"x-content-type-options", b"nosniff"),
     (b"x-frame-options", b"DENY"),
@@ -31,10 +31,10 @@ SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
     (b"permissions-policy", b"camera=(), microphone=(), geolocation=()"),
 )
 STRICT_CSP = b"default-src 'none'; frame-ancestors 'none'"
+#: The docs' assets (the pages set their own, naming the OIDC provider: ``api_docs.docs_csp``).
 DOCS_CSP = (
-    b"default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-    b"style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com;"
-    b" frame-ancestors 'none'"
+    b"default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
+    b"frame-ancestors 'none'"
 )
 DOCS_PATHS = ("/docs", "/redoc")
 HSTS = b"max-age=31536000; includeSubDomains"

@@ -12,8 +12,10 @@ process and an OIDC provider whose access tokens last 30 s (a setting of the tes
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -77,6 +79,8 @@ def api(
         "CAMPUS_CONFIG_API_OIDC__ISSUER": short_oidc.issuer,
         "CAMPUS_CONFIG_API_OIDC__AUDIENCE": short_oidc.audience,
         "CAMPUS_CONFIG_API_COMMAND_WAIT_S": "1",
+        # no clock-skew leeway: an expired token is refused at once, so only a renewed one keeps working
+        "CAMPUS_CONFIG_API_OIDC__LEEWAY_S": "0",
     }
     log = tmp / "api.log"
     base = f"http://127.0.0.1:{port}"
@@ -199,11 +203,120 @@ def test_docs_render_offline_and_sign_in_through_the_provider(api: str, browser:
     op.locator("button.try-out__btn").click()
     op.locator("button.execute").click()
     op.locator(".live-responses-table tr.response .response-col_status").first.wait_for()
-    assert op.locator(".live-responses-table tr.response .response-col_status").first.inner_text().strip() == "200"
-    assert "cam1" in op.locator(".live-responses-table tr.response .response-col_description").first.inner_text()
+    assert (
+        op.locator(".live-responses-table tr.response .response-col_status").first.inner_text().strip()
+        == "200"
+    )
+    assert (
+        "cam1" in op.locator(".live-responses-table tr.response .response-col_description").first.inner_text()
+    )
 
     assert not refused, refused
     # ReDoc's sidebar credit is an image from cdn.redoc.ly (no option turns it off): the CSP blocks it
     assert [v for v in violations if "cdn.redoc.ly/redoc/logo-mini.svg" not in v] == [], violations
+    assert not errors, errors
+    context.close()
+
+
+def _sign_in_app(page: Page, base: str, user: tuple[str, str]) -> None:
+    page.goto(f"{base}/")
+    page.locator("#sign-in").click()
+    _sign_in_form(page, user)
+    page.locator("#who").get_by_text(user[0]).wait_for()
+
+
+SAVE = re.compile(r"save|associate|remove|delete", re.IGNORECASE)
+
+
+@pytest.mark.timeout(300)
+def test_a_viewer_cannot_reach_a_save_button(api: str, browser: Browser) -> None:
+    context = browser.new_context()
+    page = context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    _sign_in_app(page, api, VIEWER)
+    assert "viewer" in page.locator("#who").inner_text()
+    page.locator('#cameras tr[data-camera="cam1"]').wait_for()
+    assert page.locator("#refresh-all").count() == 0
+
+    page.goto(f"{api}/#/cameras/cam1/settings")
+    page.locator("#read-only").wait_for()
+    assert page.locator("#save").count() == 0
+    assert page.locator("#settings-fields").get_attribute("disabled") is not None
+    controls = page.locator("#settings input, #settings select, #settings textarea")
+    assert controls.count() > 10
+    assert all(c.is_disabled() for c in controls.all())
+    assert page.get_by_role("button", name=SAVE).count() == 0
+
+    page.goto(f"{api}/#/cameras/cam1/draw")
+    page.locator("#read-only").wait_for()
+    page.locator("#snapshot-note").get_by_text("snapshot", exact=False).wait_for()
+    assert page.locator("#save-drawing").count() == 0
+    assert page.locator("[data-tool]").count() == 0
+    page.locator("#items button", has_text="plaza").click()
+    assert all(c.is_disabled() for c in page.locator("#props input").all())
+    assert page.get_by_role("button", name=SAVE).count() == 0
+
+    page.goto(f"{api}/#/associations")
+    page.locator("#read-only").wait_for()
+    assert page.locator("#assoc-form").count() == 0
+    assert page.get_by_role("button", name=SAVE).count() == 0
+    assert not errors, errors
+    context.close()
+
+
+#: How long the admin keeps editing: four lifetimes of the provider's access tokens.
+EDIT_FOR_S = 120.0
+#: The admin's pace between two saves (the user's think time, not a wait for anything).
+EDIT_EVERY_MS = 15_000
+
+
+@pytest.mark.timeout(400)
+def test_an_admin_edits_for_two_minutes_across_30_s_tokens_without_a_sign_in_prompt(
+    api: str, browser: Browser, short_oidc: OidcProvider
+) -> None:
+    context = browser.new_context()
+    page = context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    _sign_in_app(page, api, ADMIN)
+    # from here on, the browser must never be sent to the provider's login page again
+    left: list[str] = []
+    page.on(
+        "framenavigated",
+        lambda f: left.append(f.url) if f == page.main_frame and not f.url.startswith(api) else None,
+    )
+    token = short_oidc.token("campus-admin")
+    headers = {"Authorization": f"Bearer {token}"}
+    start_rev = httpx.get(f"{api}/api/v1/cameras/cam1", headers=headers).json()["revision"]
+    first = page.evaluate("() => JSON.parse(sessionStorage.getItem('campustrack.auth')).token")
+    saves = 0
+    end = time.monotonic() + EDIT_FOR_S
+    while time.monotonic() < end or saves < 2:
+        saves += 1
+        if saves % 2:
+            page.goto(f"{api}/#/cameras/cam1/settings")
+            page.fill("#f-name", f"Session test cam1, edit {saves}")
+            page.click("#save")
+        else:
+            page.goto(f"{api}/#/cameras/cam1/draw")
+            page.locator("#items button", has_text="plaza").click()
+            page.get_by_label("Capacity (people, empty: none)").fill(str(saves))
+            page.click("#save-drawing")
+        page.locator("#toast").get_by_text(f"Saved: revision {start_rev + saves}").wait_for()
+        assert page.locator("#sign-in").count() == 0
+        page.wait_for_timeout(EDIT_EVERY_MS)
+    held: dict[str, Any] = page.evaluate("() => JSON.parse(sessionStorage.getItem('campustrack.auth'))")
+    assert held["renewals"] >= EDIT_FOR_S // TOKEN_TTL_S - 1, held["renewals"]
+    assert held["token"] != first
+    assert held["lifetimeMs"] == TOKEN_TTL_S * 1000
+    config = httpx.get(
+        f"{api}/api/v1/cameras/cam1/config", headers={"Authorization": f"Bearer {held['token']}"}
+    )
+    assert config.status_code == 200  # the app's current token is a valid one
+    assert config.json()["revision"] == start_rev + saves
+    assert not left, left
     assert not errors, errors
     context.close()

@@ -1,6 +1,8 @@
 """Property-based run over the OpenAPI schema with an admin token (schemathesis): no request, valid or
-not, makes the API answer with a server error (5xx). Bounded: a few examples per operation, so it runs in
-CI in well under a minute. The API runs as its own process (``python -m campus_config_api``)."""
+not, makes the API answer with a server error (5xx), and every answer conforms to the document: its status
+is one the operation declares, its media type too (problem+json for errors), its body matches the schema.
+Bounded: a few examples per operation, so it runs in CI in well under a minute. The API runs as its own
+process (``python -m campus_config_api``)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,12 @@ from typing import Any
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
-from schemathesis.checks import not_a_server_error
+from schemathesis.checks import (
+    content_type_conformance,
+    not_a_server_error,
+    response_schema_conformance,
+    status_code_conformance,
+)
 
 from tests.support.ready import http_ok
 from tests.support.servers import Mosquitto, OidcProvider, Redis, free_port
@@ -23,6 +30,12 @@ from tests.support.servers import Mosquitto, OidcProvider, Redis, free_port
 pytestmark = pytest.mark.integration
 
 EXAMPLES_PER_OPERATION = 4
+CHECKS = [
+    not_a_server_error,
+    status_code_conformance,
+    content_type_conformance,
+    response_schema_conformance,
+]
 START_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 15.0
 #: Waits for a detector that does not exist here; its 504 is the correct answer, not a server fault.
@@ -103,7 +116,7 @@ def test_no_server_errors(api_process: str, oidc: OidcProvider) -> None:
             suppress_health_check=list(HealthCheck),
         )
         def run(case: Any) -> None:
-            response = case.call_and_validate(headers=headers, checks=[not_a_server_error], timeout=10)
+            response = case.call_and_validate(headers=headers, checks=CHECKS, timeout=10)
             statuses.append(response.status_code)
 
         try:

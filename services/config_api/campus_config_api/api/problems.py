@@ -10,7 +10,8 @@ Which statuses an operation declares follows from what it has (the same rules th
 - a body: 413 (``max_body_bytes``);
 - a camera, revision, zone, line or snapshot in the path: 404;
 - a write (POST, PUT, DELETE): 409 (exists already, or ``base_rev`` is no longer the head);
-- ``EXTRA`` lists the operation-specific ones (a snapshot waits for a detector: 503, 504).
+- ``EXTRA`` lists the operation-specific ones (a snapshot waits for a detector: 503, 504; an association's
+  body names cameras: 404).
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ WRITE_METHODS = frozenset({"post", "put", "delete", "patch"})
 EXTRA: dict[tuple[str, str], tuple[int, ...]] = {
     ("post", "/api/v1/cameras/{camera_id}/snapshot"): (503, 504),
     ("post", "/api/v1/services/refresh"): (503,),
+    # the body names the cameras (and lines)
+    ("post", "/api/v1/associations"): (404,),
+    ("post", "/api/v1/associations/delete"): (404,),
 }
 
 

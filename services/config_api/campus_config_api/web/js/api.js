@@ -1,5 +1,5 @@
 // The config API client: bearer token, JSON, RFC 9457 problem details turned into ApiProblem.
-import { token } from './auth.js';
+import { renew, token } from './auth.js';
 
 export let API = '/api/v1';
 
@@ -14,14 +14,19 @@ export class ApiProblem extends Error {
   }
 }
 
-export async function request(method, path, body, { raw = false, base = API } = {}) {
+export async function request(method, path, body, { raw = false, base = API, retry = true } = {}) {
   const headers = { Accept: raw ? '*/*' : 'application/json' };
-  const t = token();
+  const t = await token();
   if (t) headers.Authorization = `Bearer ${t}`;
   if (body !== undefined) headers['Content-Type'] = 'application/json';
   const r = await fetch(`${base}${path}`, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
   if (!r.ok) {
     const problem = await r.json().catch(() => ({}));
+    if (r.status === 401 && retry) {
+      // the token ran out in flight (or the clock is off): renew once and try again
+      await renew().catch(() => {});
+      return request(method, path, body, { raw, base, retry: false });
+    }
     throw new ApiProblem(r.status, problem);
   }
   if (raw) return r;

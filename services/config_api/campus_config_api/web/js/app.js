@@ -82,6 +82,8 @@ async function start() {
     signInPage(err.message);
     return;
   }
+  auth.resume();
+  auth.onSessionEnd((reason) => { renderWho(); signInPage(reason); });
   document.body.dataset.role = auth.roles().includes('admin') ? 'admin' : 'viewer';
   renderWho();
   window.addEventListener('hashchange', route);

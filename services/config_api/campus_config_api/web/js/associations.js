@@ -1,8 +1,10 @@
 // Line associations: a line of one camera leads to a line of another (handoffs are matched across them).
 import { get, post, ApiProblem } from './api.js';
 import { h, clear, toast } from './dom.js';
+import { isAdmin } from './auth.js';
 
 export async function associationsPage(main) {
+  const admin = isAdmin();  // a viewer sees the list only: no Remove, no new association
   const cameras = await get('/cameras');
   const lines = Object.fromEntries(await Promise.all(
     cameras.map(async (c) => [c.camera_id, (await get(`/cameras/${c.camera_id}/lines`)).map((l) => l.name)]),
@@ -36,7 +38,7 @@ export async function associationsPage(main) {
     for (const r of rows) {
       body.append(h('tr', {},
         h('td', {}, `${r.a.camera_id} / ${r.a.line}`), h('td', {}, `${r.b.camera_id} / ${r.b.line}`),
-        h('td', {}, h('button', { class: 'danger small', 'aria-label': `Remove association ${r.a.camera_id}/${r.a.line} and ${r.b.camera_id}/${r.b.line}`,
+        h('td', {}, !admin ? null : h('button', { class: 'danger small', 'aria-label': `Remove association ${r.a.camera_id}/${r.a.line} and ${r.b.camera_id}/${r.b.line}`,
           onclick: async () => { await post('/associations/delete', { a: r.a, b: r.b }); toast('Association removed'); await load(); } }, 'Remove'))));
     }
   }
@@ -66,6 +68,6 @@ export async function associationsPage(main) {
     h('div', { class: 'scroll' }, h('table', { id: 'associations' },
       h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Camera / line'), h('th', { scope: 'col' }, 'Camera / line'), h('th', { scope: 'col' }, ''))),
       body)),
-    h('h2', {}, 'New association'), errors, form));
+    admin ? [h('h2', {}, 'New association'), errors, form] : h('p', { class: 'note', id: 'read-only' }, 'Read-only: your role (viewer) may look at the associations but not change them.')));
   await load();
 }

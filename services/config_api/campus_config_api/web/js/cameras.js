@@ -3,6 +3,7 @@
 // heartbeats); this page shows it and never decides it.
 import { get, post } from './api.js';
 import { h, clear, toast, ago } from './dom.js';
+import { isAdmin } from './auth.js';
 
 const POLL_MS = 3000;
 
@@ -26,7 +27,7 @@ export async function camerasPage(main) {
     h('section', {},
       h('div', { class: 'bar' },
         h('h1', {}, 'Cameras'),
-        h('button', { id: 'refresh-all', onclick: refreshAll }, 'Refresh all'),
+        isAdmin() ? h('button', { id: 'refresh-all', onclick: refreshAll }, 'Refresh all') : null,
       ),
       note,
       h('div', { class: 'scroll' },

@@ -4,6 +4,7 @@
 // (Shift: faster), Delete removes it; Enter finishes a shape, Escape cancels the tool.
 import { get, put, request, ApiProblem } from './api.js';
 import { h, s, clear, toast } from './dom.js';
+import { isAdmin } from './auth.js';
 
 const STEP = 0.005;
 const FAST_STEP = 0.025;
@@ -19,6 +20,8 @@ function uniqueName(items, stem) {
 
 export async function editorPage(main, cameraId) {
   let config = await get(`/cameras/${cameraId}/config`);
+  // a viewer sees the drawing: no tools, no Save, points cannot be moved, properties disabled
+  const admin = isAdmin();
   const st = {
     zones: structuredClone(config.zones),
     lines: structuredClone(config.lines),
@@ -36,7 +39,7 @@ export async function editorPage(main, cameraId) {
   const snapNote = h('p', { class: 'muted', id: 'snapshot-note' });
   const toolNote = h('p', { class: 'tool-note', id: 'tool-note', 'aria-live': 'polite' });
   const list = h('div', { id: 'items' });
-  const props = h('div', { id: 'props' });
+  const props = h('fieldset', { id: 'props', class: 'plain', disabled: !admin });
   const fitBox = h('div', { id: 'fit', 'aria-live': 'polite' });
   const summary = h('div', { id: 'editor-errors', role: 'alert' });
 
@@ -48,14 +51,16 @@ export async function editorPage(main, cameraId) {
     h('div', { class: 'editor' },
       h('div', { class: 'stage-wrap' }, stage, toolNote),
       h('aside', { class: 'panel' },
-        h('div', { class: 'tools', role: 'toolbar', 'aria-label': 'Drawing tools' },
-          toolButton('zones', 'New zone'), toolButton('lines', 'New line'), toolButton('remove_areas', 'New remove area'),
-          toolButton('pairs', 'Map point pair'),
-          h('button', { type: 'button', id: 'finish', onclick: finishShape }, 'Finish shape'),
-          h('button', { type: 'button', id: 'cancel-tool', onclick: () => setTool(null) }, 'Cancel')),
+        admin
+          ? h('div', { class: 'tools', role: 'toolbar', 'aria-label': 'Drawing tools' },
+            toolButton('zones', 'New zone'), toolButton('lines', 'New line'), toolButton('remove_areas', 'New remove area'),
+            toolButton('pairs', 'Map point pair'),
+            h('button', { type: 'button', id: 'finish', onclick: finishShape }, 'Finish shape'),
+            h('button', { type: 'button', id: 'cancel-tool', onclick: () => setTool(null) }, 'Cancel'))
+          : h('p', { class: 'note', id: 'read-only' }, 'Read-only: your role (viewer) may look at the drawing but not change it.'),
         summary, list, props, fitBox,
         h('div', { class: 'bar' },
-          h('button', { type: 'button', class: 'primary', id: 'save-drawing', onclick: save }, 'Save (new revision)'),
+          admin ? h('button', { type: 'button', class: 'primary', id: 'save-drawing', onclick: save }, 'Save (new revision)') : null,
           h('span', { class: 'muted', id: 'revision' }, `revision ${config.revision}`)),
       ),
     ),
@@ -163,6 +168,7 @@ export async function editorPage(main, cameraId) {
     const c = s('circle', { class: 'handle', cx: p[0] * W, cy: p[1] * H, r, tabindex: 0, role: 'button',
       'aria-label': `${KIND_LABEL[kind]} ${name}, point ${k + 1} at ${p[0].toFixed(3)}, ${p[1].toFixed(3)}`,
       dataset: { kind, index, k } });
+    if (!admin) return c;
     c.addEventListener('pointerdown', (ev) => {
       ev.preventDefault(); c.setPointerCapture(ev.pointerId); select(kind, index, false);
       const move = (e) => { setPoint(kind, index, k, pointFrom(e)); c.setAttribute('cx', pointFrom(e)[0] * W); c.setAttribute('cy', pointFrom(e)[1] * H); drawShapes(); };
@@ -253,9 +259,9 @@ export async function editorPage(main, cameraId) {
         ul.append(h('li', { dataset: { field: `${kind === 'pairs' ? 'map_calibration.pairs' : kind}.${i}` }, class: isSel ? 'selected' : '' },
           h('button', { type: 'button', class: 'link', 'aria-pressed': String(isSel), onclick: () => select(kind, i) }, item.name ?? `P${i + 1}`),
           h('span', { class: 'muted small' }, ` ${pointsOf(kind, item).length} pt${err}`),
-          h('button', { type: 'button', class: 'danger small', 'aria-label': `Delete ${KIND_LABEL[kind]} ${item.name ?? i + 1}`, onclick: () => {
+          admin ? h('button', { type: 'button', class: 'danger small', 'aria-label': `Delete ${KIND_LABEL[kind]} ${item.name ?? i + 1}`, onclick: () => {
             items.splice(i, 1); st.selected = null; st.dirty = true; renderProps(); draw(); if (kind === 'pairs') refit();
-          } }, 'Delete'),
+          } }, 'Delete') : null,
           h('div', { class: 'field-error' })));
       });
       list.append(ul);

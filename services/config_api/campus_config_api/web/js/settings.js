@@ -2,6 +2,7 @@
 // from the API (RFC 9457 problem details with field paths) are shown at the field they name.
 import { get, put, ApiProblem } from './api.js';
 import { h, clear, toast } from './dom.js';
+import { isAdmin } from './auth.js';
 
 const READ_ONLY = new Set(['camera_id', 'revision', 'updated_at']);
 const AS_JSON = new Set(['zones', 'lines', 'remove_areas', 'map_calibration']);
@@ -131,17 +132,24 @@ export async function settingsPage(main, cameraId, schema) {
   const form = h('form', { id: 'settings', novalidate: true });
   const ro = h('p', { class: 'muted' });
 
+  const admin = isAdmin();
   function render() {
     clear(form);
     ro.textContent = `Camera ${config.camera_id} · revision ${config.revision} · last change ${config.updated_at || '–'}`;
     const fields = Object.entries(schema.properties)
       .filter(([k]) => !READ_ONLY.has(k))
       .map(([k, sub]) => [k, fieldFor(k, sub, config[k], schema)]);
-    form.append(...fields.map(([, f]) => f.el),
-      h('div', { class: 'bar sticky' }, h('button', { type: 'submit', class: 'primary', id: 'save' }, 'Save (new revision)'),
-        h('a', { href: `#/cameras/${cameraId}/draw` }, 'Draw zones, lines, remove areas')));
+    // a viewer reads the settings: every control disabled, no Save button (the API would refuse it: 403)
+    const body = h('fieldset', { class: 'plain', id: 'settings-fields', disabled: !admin }, fields.map(([, f]) => f.el));
+    form.append(
+      admin ? null : h('p', { class: 'note', id: 'read-only' }, 'Read-only: your role (viewer) may look at the settings but not change them.'),
+      body,
+      h('div', { class: 'bar sticky' },
+        admin ? h('button', { type: 'submit', class: 'primary', id: 'save' }, 'Save (new revision)') : null,
+        h('a', { href: `#/cameras/${cameraId}/draw` }, admin ? 'Draw zones, lines, remove areas' : 'See zones, lines, remove areas')));
     form.onsubmit = async (e) => {
       e.preventDefault();
+      if (!admin) return;
       clearErrors(form);
       clear(summary);
       let doc;

@@ -248,6 +248,16 @@ def test_a_viewer_cannot_reach_a_save_button(api: str, browser: Browser) -> None
     assert controls.count() > 10
     assert all(c.is_disabled() for c in controls.all())
     assert page.get_by_role("button", name=SAVE).count() == 0
+    # settings in plain words, basic first, the rest folded; zones and lines are not JSON here
+    form_text = page.locator("#settings").inner_text()
+    for developer_words in ("seed:", "conf_thres", "nsa kalman", "nsa_kalman"):
+        assert developer_words not in form_text.lower(), developer_words
+    assert page.get_by_label("Minimum detection confidence").is_visible()
+    assert not page.get_by_label("Smooth less when detections are confident").is_visible()
+    assert page.locator("#settings textarea").count() == 0
+    assert "1 zone, 1 line" in page.locator("#drawn-summary").inner_text()
+    page.locator("#advanced > summary").click()
+    assert page.get_by_label("Smooth less when detections are confident").is_visible()
 
     page.goto(f"{api}/#/cameras/cam1/draw")
     page.locator("#read-only").wait_for()
@@ -318,5 +328,65 @@ def test_an_admin_edits_for_two_minutes_across_30_s_tokens_without_a_sign_in_pro
     assert config.status_code == 200  # the app's current token is a valid one
     assert config.json()["revision"] == start_rev + saves
     assert not left, left
+    assert not errors, errors
+    context.close()
+
+
+def _overlap(a: dict[str, float] | None, b: dict[str, float] | None) -> bool:
+    assert a is not None
+    assert b is not None
+    return not (
+        a["x"] + a["width"] <= b["x"]
+        or b["x"] + b["width"] <= a["x"]
+        or a["y"] + a["height"] <= b["y"]
+        or b["y"] + b["height"] <= a["y"]
+    )
+
+
+@pytest.mark.timeout(300)
+def test_a_draft_blocks_save_and_an_unchanged_save_writes_no_revision(
+    api: str, browser: Browser, short_oidc: OidcProvider
+) -> None:
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    _sign_in_app(page, api, ADMIN)
+    headers = {"Authorization": f"Bearer {short_oidc.token('campus-admin')}"}
+
+    def head() -> int:
+        return int(httpx.get(f"{api}/api/v1/cameras/cam1", headers=headers).json()["revision"])
+
+    page.goto(f"{api}/#/cameras/cam1/draw")
+    page.locator("#snapshot-note").get_by_text("snapshot", exact=False).wait_for()
+    before = head()
+    # a 2-point zone: Save refuses with a message, nothing is written, the draft stays
+    page.click('[data-tool="zones"]')
+    box = page.locator("#overlay").bounding_box()
+    assert box is not None
+    for fx, fy in ((0.1, 0.1), (0.3, 0.1)):
+        page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
+    page.click("#save-drawing")
+    message = page.locator("#draft-blocks-save")
+    message.wait_for()
+    assert "2 of at least 3 points" in message.inner_text()
+    assert page.locator("polyline.draft").count() == 1
+    assert head() == before
+    page.click("#cancel-tool")
+
+    # nothing changed: the API keeps the head, the app says so
+    page.click("#save-drawing")
+    page.locator("#toast").get_by_text(f"Nothing changed: still revision {before}").wait_for()
+    assert head() == before
+    # the toast stays clear of the side panel
+    assert not _overlap(page.locator("#toast").bounding_box(), page.locator(".panel").bounding_box())
+
+    page.goto(f"{api}/#/cameras/cam1/settings")
+    page.locator("#save").click()
+    page.locator("#toast").get_by_text(f"Nothing changed: still revision {before}").wait_for()
+    assert head() == before
+    # local time, not ISO
+    assert "T" not in page.locator("#main p.muted").first.inner_text().split("last change")[-1]
     assert not errors, errors
     context.close()

@@ -154,6 +154,11 @@ async def test_associations_update_both_cameras(api: RunningApi, mosquitto: Mosq
         listed = (await api.http.get("/api/v1/associations", headers=api.auth())).json()
         assert listed == [body]
 
+        # the same association again changes nothing: 200 with both heads as they are, no revision
+        r = await api.http.post("/api/v1/associations", json=body, headers=api.auth())
+        assert r.status_code == 200, r.text
+        assert [c["revision"] for c in r.json()] == [2, 2]
+
         # a missing line on one side saves neither side
         wrong = {"a": {"camera_id": "cam1", "line": "gate"}, "b": {"camera_id": "cam2", "line": "nope"}}
         assert (
@@ -163,6 +168,39 @@ async def test_associations_update_both_cameras(api: RunningApi, mosquitto: Mosq
         assert r.status_code == 200
         assert [c["revision"] for c in r.json()] == [3, 3]
         assert (await api.http.get("/api/v1/associations", headers=api.auth())).json() == []
+
+
+async def test_no_revision_without_a_change(api: RunningApi) -> None:
+    """A document equal to the head (config, sub-resource, rollback to the same content) writes nothing:
+    200 with the head, no revision, no audit entry, no publication (docs/API.md, "No-op saves")."""
+    await create_camera(api, CAM1)
+    url = "/api/v1/cameras/cam1/config"
+    head = (await api.http.get(url, headers=api.auth())).json()
+    r = await api.http.put(url, params={"base_revision": 1}, json=CAM1, headers=api.auth())
+    assert r.status_code == 200, r.text
+    assert r.json()["revision"] == 1
+    assert r.json()["updated_at"] == head["updated_at"]
+    # the head's own document as read back (revision and updated_at included) is no change either
+    r = await api.http.put(url, json=head, headers=api.auth())
+    assert r.json()["revision"] == 1
+    zone = head["zones"][0]
+    r = await api.http.put(f"/api/v1/cameras/cam1/zones/{zone['name']}", json=zone, headers=api.auth())
+    assert r.status_code == 200, r.text
+    assert (await api.http.get(url, headers=api.auth())).json()["revision"] == 1
+    r = await api.http.post(f"{url}/rollback", json={"revision": 1}, headers=api.auth())
+    assert r.status_code == 200, r.text
+    assert r.json()["revision"] == 1
+    revs = (await api.http.get(f"{url}/revisions", headers=api.auth())).json()
+    assert [x["revision"] for x in revs] == [1]
+    audit = (await api.http.get("/api/v1/audit", params={"camera_id": "cam1"}, headers=api.auth())).json()
+    assert [a["action"] for a in audit] == ["create"]
+    # a stale base is still a conflict, even for an unchanged document
+    r = await api.http.put(url, json={**CAM1, "name": "Changed"}, headers=api.auth())
+    assert r.json()["revision"] == 2
+    r = await api.http.put(
+        url, params={"base_revision": 1}, json={**CAM1, "name": "Changed"}, headers=api.auth()
+    )
+    assert r.status_code == 409, r.text
 
 
 async def test_delete_clears_retained_config(api: RunningApi, mosquitto: Mosquitto) -> None:

@@ -334,6 +334,9 @@ class ConfigStore:
         old = await self._revision_doc(session, cam_id, head)
         config = parse_config(change.document, camera_id=cam_id, revision=head + 1, updated_at=now)
         doc = config.model_dump(mode="json")
+        diff = json_diff(old.model_dump(mode="json"), doc)
+        if not diff:  # no revision without a change: the head as it is (docs/API.md, "No-op saves")
+            return old
         bumped = await session.execute(
             update(CameraRow)
             .where(CameraRow.camera_id == cam_id, CameraRow.head_revision == head)
@@ -358,7 +361,7 @@ class ConfigStore:
                 actor=actor,
                 at=now,
                 action=action,
-                diff=[c.as_json() for c in json_diff(old.model_dump(mode="json"), doc)],
+                diff=[c.as_json() for c in diff],
                 comment=comment,
             )
         )

@@ -1,5 +1,5 @@
 // Line associations: a line of one camera leads to a line of another (handoffs are matched across them).
-import { get, post, ApiProblem } from './api.js';
+import { get, post, request, ApiProblem } from './api.js';
 import { h, clear, toast } from './dom.js';
 import { isAdmin } from './auth.js';
 
@@ -49,11 +49,12 @@ export async function associationsPage(main) {
     e.preventDefault();
     clear(errors);
     try {
-      await post('/associations', {
+      const r = await request('POST', '/associations', {
         a: { camera_id: a.camSel.value, line: a.lineSel.value },
         b: { camera_id: b.camSel.value, line: b.lineSel.value },
-      });
-      toast('Associated: both cameras got a new revision');
+      }, { raw: true });
+      // 201: a new revision of both cameras; 200: they were associated already, nothing changed
+      toast(r.status === 201 ? 'Associated: both cameras got a new revision' : 'Already associated: nothing changed');
       await load();
     } catch (err) {
       if (!(err instanceof ApiProblem)) throw err;

@@ -55,3 +55,10 @@ export function ago(iso) {
   if (s < 5400) return `${Math.round(s / 60)} min ago`;
   return `${Math.round(s / 3600)} h ago`;
 }
+
+// An ISO time as the browser's local date and time (the ISO value stays in the tooltip).
+export function localTime(iso) {
+  if (!iso) return '–';
+  const t = new Date(iso);
+  return Number.isNaN(t.getTime()) ? String(iso) : t.toLocaleString(undefined, { dateStyle: 'medium', timeStyle: 'medium' });
+}

@@ -330,6 +330,16 @@ export async function editorPage(main, cameraId) {
   async function save() {
     clear(summary);
     for (const el of list.querySelectorAll('.field-error')) el.textContent = '';
+    if (st.draft.length) {
+      // an unfinished shape is never saved nor dropped silently: the user finishes or cancels it
+      const kind = st.tool;
+      summary.append(h('p', { class: 'error', id: 'draft-blocks-save', tabindex: -1 },
+        `Not saved: the ${KIND_LABEL[kind].toLowerCase()} you are drawing has ${st.draft.length} of at least ${MIN_POINTS[kind]} points. `
+        + 'Add points and press Finish shape, or Cancel it, then save.'));
+      summary.querySelector('p').focus();
+      return;
+    }
+    const before = config.revision;
     const doc = { ...config, zones: st.zones, lines: st.lines, remove_areas: st.remove_areas };
     if (st.pairs.length) doc.map_calibration = { method: 'homography', pairs: st.pairs };
     else if (config.map_calibration?.method === 'homography') doc.map_calibration = null;
@@ -337,7 +347,8 @@ export async function editorPage(main, cameraId) {
       config = await put(`/cameras/${cameraId}/config?base_revision=${config.revision}`, doc);
       st.dirty = false;
       main.querySelector('#revision').textContent = `revision ${config.revision}`;
-      toast(`Saved: revision ${config.revision}`);
+      // the API writes no revision for a document equal to the head (it answers with the head)
+      toast(config.revision === before ? `Nothing changed: still revision ${before}` : `Saved: revision ${config.revision}`);
     } catch (err) {
       if (!(err instanceof ApiProblem)) throw err;
       summary.append(h('p', { class: 'error' }, `${err.title}: ${err.message}`),

@@ -1,11 +1,15 @@
-// A camera's settings form, generated from CameraConfig's JSON Schema (so it covers every field). Errors
-// from the API (RFC 9457 problem details with field paths) are shown at the field they name.
+// A camera's settings form, generated from CameraConfig's JSON Schema (so it covers every field), with the
+// plain labels and basic / advanced groups of fields.js. Zones, lines, remove areas and the map calibration
+// are edited in the drawing editor, not here (the form sends them back unchanged). Errors from the API
+// (RFC 9457 problem details with field paths) are shown at the field they name.
 import { get, put, ApiProblem } from './api.js';
-import { h, clear, toast } from './dom.js';
+import { h, clear, toast, localTime } from './dom.js';
 import { isAdmin } from './auth.js';
+import { SECTIONS, labelOf, isBasic, helpOf } from './fields.js';
 
 const READ_ONLY = new Set(['camera_id', 'revision', 'updated_at']);
-const AS_JSON = new Set(['zones', 'lines', 'remove_areas', 'map_calibration']);
+// edited in the drawing editor (#/cameras/<id>/draw)
+const DRAWN = ['zones', 'lines', 'remove_areas', 'map_calibration'];
 
 function resolve(schema, root) {
   if (schema && schema.$ref) return resolve(root.$defs[schema.$ref.split('/').pop()], root);
@@ -27,9 +31,8 @@ function unwrap(schema, root) {
 const idOf = (path) => `f-${path.replace(/[^a-zA-Z0-9]+/g, '-')}`;
 
 function label(path, base, schema) {
-  const name = path.split('.').pop();
-  return h('label', { for: idOf(path) }, name.replace(/_/g, ' '), ' ', h('code', { class: 'muted small' }, path),
-    (schema.description || base.description) ? h('span', { class: 'help' }, schema.description || base.description) : null);
+  const help = helpOf(path, schema.description || base.description);
+  return h('label', { for: idOf(path), title: path }, labelOf(path), help ? h('span', { class: 'help' }, help) : null);
 }
 
 function scalarInput(path, base, value, nullable) {
@@ -69,19 +72,6 @@ function fieldFor(path, schema, value, root) {
       h('div', { class: 'field-error', id: `${idOf(path)}-err`, role: 'alert' }));
     return { el: row, read };
   };
-  if (AS_JSON.has(path)) {
-    const ta = h('textarea', { id: idOf(path), dataset: { path }, rows: 4, spellcheck: 'false', 'aria-describedby': `${idOf(path)}-err` },
-      JSON.stringify(value ?? null, null, 1));
-    return wrap(ta, () => {
-      try { return JSON.parse(ta.value || 'null'); } catch { throw new FieldError(path, 'not valid JSON'); }
-    });
-  }
-  if (base.type === 'object' && base.properties) {
-    const parts = Object.entries(base.properties).map(([k, sub]) => [k, fieldFor(`${path}.${k}`, sub, value?.[k], root)]);
-    const box = h('fieldset', { dataset: { field: path } }, h('legend', {}, path), parts.map(([, p]) => p.el),
-      h('div', { class: 'field-error', id: `${idOf(path)}-err`, role: 'alert' }));
-    return { el: box, read: () => Object.fromEntries(parts.map(([k, p]) => [k, p.read()])) };
-  }
   if (base.type === 'array' && Array.isArray(base.prefixItems)) {
     const parts = base.prefixItems.map((sub, i) => scalarInput(`${path}.${i}`, unwrap(sub, root).base, value?.[i], false));
     const group = h('div', { class: 'tuple' }, parts.map((p) => p.el));
@@ -102,6 +92,32 @@ class FieldError extends Error {
   constructor(path, message) { super(message); this.path = path; }
 }
 
+// The form's leaf fields, section by section: [{section, path, field}] (objects such as detector are
+// flattened into their settings; their values are put back together by read()).
+function leaves(schema, config) {
+  const out = [];
+  for (const [key, sub] of Object.entries(schema.properties)) {
+    if (READ_ONLY.has(key) || DRAWN.includes(key)) continue;
+    const { base } = unwrap(sub, schema);
+    if (base.type === 'object' && base.properties) {
+      for (const [k, leaf] of Object.entries(base.properties)) {
+        out.push({ section: key, path: `${key}.${k}`, field: fieldFor(`${key}.${k}`, leaf, config[key]?.[k], schema) });
+      }
+    } else {
+      out.push({ section: '', path: key, field: fieldFor(key, sub, config[key], schema) });
+    }
+  }
+  return out;
+}
+
+function drawnSummary(config, cameraId) {
+  const n = (k, one, many) => { const c = (config[k] || []).length; return `${c} ${c === 1 ? one : many}`; };
+  const calib = config.map_calibration ? `map calibration: ${config.map_calibration.method}` : 'no map calibration';
+  return h('div', { class: 'note', id: 'drawn-summary' },
+    `${n('zones', 'zone', 'zones')}, ${n('lines', 'line', 'lines')}, ${n('remove_areas', 'remove area', 'remove areas')}, ${calib}. `,
+    h('a', { href: `#/cameras/${cameraId}/draw` }, 'Edit them in the drawing editor'), '.');
+}
+
 function clearErrors(form) {
   for (const el of form.querySelectorAll('.field-error')) el.textContent = '';
   for (const el of form.querySelectorAll('[aria-invalid]')) el.removeAttribute('aria-invalid');
@@ -114,6 +130,7 @@ export function showFieldError(form, path, message) {
   while (p) {
     const row = form.querySelector(`[data-field="${CSS.escape(p)}"]`);
     if (row) {
+      row.closest('details')?.setAttribute('open', '');
       row.classList.add('has-error');
       const box = row.querySelector(':scope > .field-error');
       box.textContent = box.textContent ? `${box.textContent}; ${message}` : message;
@@ -135,12 +152,18 @@ export async function settingsPage(main, cameraId, schema) {
   const admin = isAdmin();
   function render() {
     clear(form);
-    ro.textContent = `Camera ${config.camera_id} · revision ${config.revision} · last change ${config.updated_at || '–'}`;
-    const fields = Object.entries(schema.properties)
-      .filter(([k]) => !READ_ONLY.has(k))
-      .map(([k, sub]) => [k, fieldFor(k, sub, config[k], schema)]);
+    ro.textContent = `Camera ${config.camera_id} · revision ${config.revision} · last change ${config.updated_at ? localTime(config.updated_at) : '–'}`;
+    const fields = leaves(schema, config);
+    const group = (basic) => Object.entries(SECTIONS).map(([section, title]) => {
+      const mine = fields.filter((f) => f.section === section && isBasic(f.path) === basic);
+      return mine.length ? h('fieldset', { dataset: { field: section || 'camera' } }, h('legend', {}, title), mine.map((f) => f.field.el)) : null;
+    });
+    const advanced = h('details', { id: 'advanced' },
+      h('summary', {}, 'Advanced settings (detection, tracking and matching parameters; empty fields use the defaults)'),
+      group(false));
     // a viewer reads the settings: every control disabled, no Save button (the API would refuse it: 403)
-    const body = h('fieldset', { class: 'plain', id: 'settings-fields', disabled: !admin }, fields.map(([, f]) => f.el));
+    const body = h('fieldset', { class: 'plain', id: 'settings-fields', disabled: !admin },
+      h('h2', { class: 'group' }, 'Basic settings'), group(true), drawnSummary(config, cameraId), advanced);
     form.append(
       admin ? null : h('p', { class: 'note', id: 'read-only' }, 'Read-only: your role (viewer) may look at the settings but not change them.'),
       body,
@@ -154,14 +177,20 @@ export async function settingsPage(main, cameraId, schema) {
       clear(summary);
       let doc;
       try {
-        doc = { camera_id: config.camera_id, revision: config.revision, ...Object.fromEntries(fields.map(([k, f]) => [k, f.read()])) };
+        doc = { ...structuredClone(config) };
+        for (const { section, path, field } of fields) {
+          if (section) doc[section] = { ...doc[section], [path.slice(section.length + 1)]: field.read() };
+          else doc[path] = field.read();
+        }
       } catch (err) {
-        if (err instanceof FieldError) { showFieldError(form, err.path, err.message)?.querySelector('textarea')?.focus(); return; }
+        if (err instanceof FieldError) { showFieldError(form, err.path, err.message)?.querySelector('input, select')?.focus(); return; }
         throw err;
       }
       try {
+        const before = config.revision;
         config = await put(`/cameras/${cameraId}/config?base_revision=${config.revision}`, doc);
-        toast(`Saved: revision ${config.revision}`);
+        // the API writes no revision for a document equal to the head (it answers with the head)
+        toast(config.revision === before ? `Nothing changed: still revision ${before}` : `Saved: revision ${config.revision}`);
         render();
       } catch (err) {
         if (!(err instanceof ApiProblem)) throw err;

@@ -22,7 +22,7 @@ from typing import Any
 import httpx
 import pytest
 from campus_shared.paths import REPO_ROOT, default_data_dir
-from playwright.sync_api import Browser, Page, sync_playwright
+from playwright.sync_api import Browser, FloatRect, Page, sync_playwright
 
 from tests.support.ready import http_ok
 from tests.support.servers import Mosquitto, OidcProvider, Redis, free_port
@@ -332,7 +332,7 @@ def test_an_admin_edits_for_two_minutes_across_30_s_tokens_without_a_sign_in_pro
     context.close()
 
 
-def _overlap(a: dict[str, float] | None, b: dict[str, float] | None) -> bool:
+def _overlap(a: FloatRect | None, b: FloatRect | None) -> bool:
     assert a is not None
     assert b is not None
     return not (

@@ -310,16 +310,19 @@ def test_admin_app_end_to_end(
             )
         assert int(zone_bubble.get_attribute("data-people") or -1) == api_people()
         assert live[0]["camera_id"] == "cam1"
-        # people tracked by the running pipeline: dots at their campus-map foot points, labelled with their
-        # global ids (the tracker's own ``cam1-<track>-<epoch>`` until re-identification gives another)
+        # people tracked by the running pipeline: dots at their campus-map foot points, labelled with short
+        # display ids of their global ids (the tracker's own ``cam1-<track>-<epoch>`` until
+        # re-identification gives another, shown as ``cam1-<track>``; the full id in the tooltip)
         page.locator('circle.person[data-camera="cam1"]').first.wait_for()
         # one evaluation reads a dot and the labels of the same drawing (the map redraws every 2 s)
-        gid, labels = page.evaluate(
+        gid, labelled = page.evaluate(
             """() => [document.querySelector('circle.person[data-camera="cam1"]').dataset.globalId,
-                      [...document.querySelectorAll('text.person-id')].map((t) => t.textContent)]"""
+                      Object.fromEntries([...document.querySelectorAll('text.person-id')]
+                        .map((t) => [t.dataset.globalId, t.textContent]))]"""
         )
         assert gid.startswith("cam1-"), gid
-        assert gid in labels, (gid, labels)
+        assert gid in labelled, (gid, labelled)
+        assert labelled[gid] == gid.rsplit("-", 1)[0], (gid, labelled)  # short: cam1-<track>
         people_now = client.get("/campus/people").json()
         assert people_now["cameras"] == ["cam1"]
         assert all(p["foot_map_m"] is not None and p["global_id"] for p in people_now["people"])

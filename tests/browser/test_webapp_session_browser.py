@@ -11,17 +11,23 @@ process and an OIDC provider whose access tokens last 30 s (a setting of the tes
 
 from __future__ import annotations
 
+import datetime as dt
 import os
 import re
 import subprocess
 import sys
 import time
+import uuid
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
+from campus_shared.codec import encode
 from campus_shared.paths import REPO_ROOT, default_data_dir
+from campus_shared.schemas.v1 import OccupancyMessage, ZoneOccupancy
+from campus_shared.topics import TopicTree
+from paho.mqtt import publish
 from playwright.sync_api import Browser, FloatRect, Page, sync_playwright
 
 from tests.support.ready import http_ok
@@ -45,6 +51,7 @@ TOKEN_TTL_S = 30
 START_TIMEOUT_S = 60.0
 WAIT_MS = 45_000
 ADMIN = ("admin", "admin-password")
+ZONE_CAPACITY = 2
 VIEWER = ("viewer", "viewer-password")
 
 
@@ -59,7 +66,13 @@ def short_oidc() -> Iterator[OidcProvider]:
 
 
 @pytest.fixture(scope="module")
+def topic_root() -> str:
+    return f"t-bs{uuid.uuid4().hex[:8]}/campus/v1"
+
+
+@pytest.fixture(scope="module")
 def api(
+    topic_root: str,
     tmp_path_factory: pytest.TempPathFactory,
     mosquitto: Mosquitto,
     redis_server: Redis,
@@ -75,7 +88,7 @@ def api(
         "CAMPUS_CONFIG_API_REDIS_URL": redis_server.url(0),
         "CAMPUS_CONFIG_API_REDIS_PREFIX": f"bs{port}",
         "CAMPUS_CONFIG_API_MQTT__PORT": str(mosquitto.port),
-        "CAMPUS_CONFIG_API_MQTT__TOPIC_ROOT": f"t-bs{port}/campus/v1",
+        "CAMPUS_CONFIG_API_MQTT__TOPIC_ROOT": topic_root,
         "CAMPUS_CONFIG_API_OIDC__ISSUER": short_oidc.issuer,
         "CAMPUS_CONFIG_API_OIDC__AUDIENCE": short_oidc.audience,
         "CAMPUS_CONFIG_API_COMMAND_WAIT_S": "1",
@@ -107,7 +120,22 @@ def api(
                 "source": str(default_data_dir() / "pets09_s2l1" / "vtest.avi"),
                 "frame_size_px": [768, 576],
                 "lines": [{"name": "gate", "start": [0.5, 0.1], "end": [0.5, 0.9]}],
-                "zones": [{"name": "plaza", "polygon": [[0.2, 0.2], [0.8, 0.2], [0.8, 0.8], [0.2, 0.8]]}],
+                "zones": [
+                    {
+                        "name": "plaza",
+                        "polygon": [[0.2, 0.2], [0.8, 0.2], [0.8, 0.8], [0.2, 0.8]],
+                        "capacity": ZONE_CAPACITY,
+                    }
+                ],
+                "map_calibration": {
+                    "method": "homography",
+                    "pairs": [
+                        {"image": [0.0, 0.0], "map_m": [0.0, 0.0]},
+                        {"image": [1.0, 0.0], "map_m": [30.0, 0.0]},
+                        {"image": [1.0, 1.0], "map_m": [30.0, 20.0]},
+                        {"image": [0.0, 1.0], "map_m": [0.0, 20.0]},
+                    ],
+                },
             }
             r = httpx.post(
                 f"{base}/api/v1/cameras", json=camera, headers={"Authorization": f"Bearer {token}"}
@@ -256,6 +284,7 @@ def test_a_viewer_cannot_reach_a_save_button(api: str, browser: Browser) -> None
     assert not page.get_by_label("Smooth less when detections are confident").is_visible()
     assert page.locator("#settings textarea").count() == 0
     assert "1 zone, 1 line" in page.locator("#drawn-summary").inner_text()
+    assert "map calibration: homography" in page.locator("#drawn-summary").inner_text()
     page.locator("#advanced > summary").click()
     assert page.get_by_label("Smooth less when detections are confident").is_visible()
 
@@ -388,5 +417,80 @@ def test_a_draft_blocks_save_and_an_unchanged_save_writes_no_revision(
     assert head() == before
     # local time, not ISO
     assert "T" not in page.locator("#main p.muted").first.inner_text().split("last change")[-1]
+    assert not errors, errors
+    context.close()
+
+
+def _publish_occupancy(mosquitto: Mosquitto, topic_root: str, people: int, *, crowded: bool) -> None:
+    message = OccupancyMessage(
+        camera_id="cam1",
+        captured_at=dt.datetime.now(dt.UTC),
+        producer="tracker/browser-test",
+        area="test plaza",
+        people_in_view=people,
+        zones=(ZoneOccupancy(zone="plaza", people=people, crowded=crowded),),
+    )
+    topic = TopicTree(topic_root).occupancy("cam1").name
+    publish.single(topic, encode(message), qos=1, retain=True, hostname="127.0.0.1", port=mosquitto.port)
+
+
+@pytest.mark.timeout(300)
+def test_map_keeps_the_users_view_and_reds_only_alerted_zones(
+    api: str, browser: Browser, mosquitto: Mosquitto, topic_root: str
+) -> None:
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    _sign_in_app(page, api, VIEWER)
+    svg = page.locator("#campus-map")
+
+    def polls() -> int:
+        return int(svg.get_attribute("data-polls") or 0)
+
+    def after_polls(n: int) -> None:
+        target = polls() + n
+        page.wait_for_function(
+            f"() => Number(document.querySelector('#campus-map').dataset.polls) >= {target}"
+        )
+
+    # over capacity but not crowded by the tracker's rule (no alert): not red, and the alert list says none
+    _publish_occupancy(mosquitto, topic_root, ZONE_CAPACITY + 1, crowded=False)
+    page.goto(f"{api}/#/map")
+    bubble = page.locator(f'circle.bubble[data-zone="cam1/plaza"][data-people="{ZONE_CAPACITY + 1}"]')
+    bubble.wait_for()
+    assert "crowded" not in (bubble.get_attribute("class") or "")
+    assert page.locator("#alerts .alert").count() == 0
+
+    # a scale bar with a round length and a north arrow
+    assert int(page.locator("#scale-bar").get_attribute("data-metres") or 0) in (1, 2, 5, 10, 20, 50)
+    assert (page.locator("#scale-bar text").text_content() or "").endswith(" m")
+    page.locator("#north-arrow").wait_for()
+
+    # the user's zoom and pan survive the polls (no re-fit)
+    fitted = svg.get_attribute("viewBox")
+    page.click("#zoom-in")
+    page.click("#zoom-in")
+    svg.focus()
+    page.keyboard.press("ArrowRight")
+    zoomed = svg.get_attribute("viewBox")
+    assert zoomed != fitted
+    after_polls(2)
+    assert svg.get_attribute("viewBox") == zoomed
+    page.click("#zoom-fit")
+    assert svg.get_attribute("viewBox") == fitted
+
+    # crowded by the tracker: red exactly when the alert is listed
+    _publish_occupancy(mosquitto, topic_root, ZONE_CAPACITY + 2, crowded=True)
+    red = page.locator(f'circle.bubble.crowded[data-zone="cam1/plaza"][data-people="{ZONE_CAPACITY + 2}"]')
+    red.wait_for()
+    page.locator('#alerts .alert[data-zone="cam1/plaza"]').wait_for()
+    _publish_occupancy(mosquitto, topic_root, 0, crowded=False)
+    page.locator('circle.bubble[data-zone="cam1/plaza"][data-people="0"]').wait_for()
+    assert "crowded" not in (
+        page.locator('circle.bubble[data-zone="cam1/plaza"]').get_attribute("class") or ""
+    )
+    assert page.locator("#alerts .alert").count() == 0
     assert not errors, errors
     context.close()

@@ -84,3 +84,9 @@ class ConfigApiSettings(ServiceSettings):
     counts_expiry_s: int = Field(3 * 86400, ge=86400, description="daily line counts are kept this long")
     docs_enabled: bool = Field(True, description="serve /docs and /openapi.json")
     web_enabled: bool = Field(True, description="serve the admin web app at / (static files)")
+    map_north_deg: float = Field(
+        0.0,
+        ge=-360.0,
+        le=360.0,
+        description="the web app's campus map: direction of north, degrees clockwise from the map's up",
+    )

@@ -103,6 +103,7 @@ def web_client_config(settings: ConfigApiSettings) -> dict[str, Any]:
             "roles_claim": oidc.roles_claim,
         },
         "camera_schema": CameraConfig.model_json_schema(),
+        "map": {"north_deg": settings.map_north_deg},
     }
 
 

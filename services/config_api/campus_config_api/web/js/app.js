@@ -17,7 +17,7 @@ const routes = [
   [/^#\/cameras\/([a-z0-9_-]+)\/settings$/, 'cameras', (m) => settingsPage(main, m[1], webConfig.camera_schema)],
   [/^#\/cameras\/([a-z0-9_-]+)\/draw$/, 'cameras', (m) => editorPage(main, m[1])],
   [/^#\/associations$/, 'associations', () => associationsPage(main)],
-  [/^#\/map$/, 'map', () => mapPage(main)],
+  [/^#\/map$/, 'map', () => mapPage(main, webConfig.map || {})],
 ];
 
 function signInPage(error) {

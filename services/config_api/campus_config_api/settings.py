@@ -84,6 +84,12 @@ class ConfigApiSettings(ServiceSettings):
     counts_expiry_s: int = Field(3 * 86400, ge=86400, description="daily line counts are kept this long")
     docs_enabled: bool = Field(True, description="serve /docs and /openapi.json")
     web_enabled: bool = Field(True, description="serve the admin web app at / (static files)")
+    plan_max_bytes: int = Field(
+        1_000_000,
+        ge=1024,
+        le=50_000_000,
+        description="largest floor-plan image accepted (bytes; requests are also bound by max_body_bytes)",
+    )
     map_north_deg: float = Field(
         0.0,
         ge=-360.0,

@@ -69,7 +69,7 @@ def test_openapi_declares_oidc_sign_in_and_problem_responses() -> None:
                 assert 404 in errors, (method, path)
             if "requestBody" in operation:
                 assert {413, 422} <= errors, (method, path)
-            if method in ("post", "put", "delete") and operation.get("security"):
+            if method in ("post", "put", "delete") and operation.get("security") and "/areas/" not in path:
                 assert 409 in errors, (method, path)
             for status in errors:
                 content = responses[str(status)]["content"]

@@ -26,7 +26,7 @@ from sqlalchemy.engine import Connection
 from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError
 from sqlalchemy.ext.asyncio import AsyncEngine, AsyncSession, async_sessionmaker, create_async_engine
 
-from campus_config_api.adapters.tables import AuditRow, CameraRow, RevisionRow, TombstoneRow
+from campus_config_api.adapters.tables import AreaPlanRow, AuditRow, CameraRow, RevisionRow, TombstoneRow
 from campus_config_api.core.diff import json_diff
 from campus_config_api.core.errors import ConflictError, NotFoundError, StaleRevisionError, UpstreamError
 from campus_config_api.core.validation import parse_config
@@ -117,6 +117,22 @@ class PendingChange:
     camera_id: str
     document: Mapping[str, Any]
     base_revision: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class AreaPlan:
+    """A stored floor plan (``image`` only when asked for)."""
+
+    area: str
+    content_type: str
+    width_px: int
+    height_px: int
+    sha256: str
+    size_bytes: int
+    placement: dict[str, Any] | None
+    updated_at: dt.datetime
+    updated_by: str
+    image: bytes | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -454,6 +470,88 @@ class ConfigStore:
             return int(await session.scalar(select(func.count()).select_from(CameraRow)) or 0)
 
     # -- helpers ---------------------------------------------------------------------------------------
+    # -- area plans (floor plans / basemaps) -------------------------------------------------------------
+    @staticmethod
+    def _plan(row: AreaPlanRow, *, with_image: bool) -> AreaPlan:
+        return AreaPlan(
+            area=row.area,
+            content_type=row.content_type,
+            width_px=row.width_px,
+            height_px=row.height_px,
+            sha256=row.sha256,
+            size_bytes=len(row.image),
+            placement=row.placement,
+            updated_at=_utc(row.updated_at),
+            updated_by=row.updated_by,
+            image=row.image if with_image else None,
+        )
+
+    @_upstream
+    async def list_plans(self) -> list[AreaPlan]:
+        """Every area's plan, without the images, by area."""
+        async with self._session() as session:
+            rows = (await session.scalars(select(AreaPlanRow).order_by(AreaPlanRow.area))).all()
+            return [self._plan(r, with_image=False) for r in rows]
+
+    @_upstream
+    async def get_plan(self, area: str, *, with_image: bool = False) -> AreaPlan:
+        async with self._session() as session:
+            row = await session.get(AreaPlanRow, area)
+            if row is None:
+                raise NotFoundError(f"area {area!r} has no plan")
+            return self._plan(row, with_image=with_image)
+
+    @_upstream
+    async def put_plan_image(
+        self,
+        area: str,
+        image: bytes,
+        *,
+        content_type: str,
+        width_px: int,
+        height_px: int,
+        sha256: str,
+        actor: str,
+        now: dt.datetime,
+    ) -> AreaPlan:
+        """Store (or replace) an area's image; a placement already given is kept."""
+        async with self._session() as session, session.begin():
+            row = await session.get(AreaPlanRow, area)
+            if row is None:
+                row = AreaPlanRow(area=area, placement=None)
+                session.add(row)
+            row.content_type = content_type
+            row.image = image
+            row.width_px = width_px
+            row.height_px = height_px
+            row.sha256 = sha256
+            row.updated_at = now
+            row.updated_by = actor
+            await session.flush()
+            return self._plan(row, with_image=False)
+
+    @_upstream
+    async def put_plan_placement(
+        self, area: str, placement: dict[str, Any] | None, *, actor: str, now: dt.datetime
+    ) -> AreaPlan:
+        async with self._session() as session, session.begin():
+            row = await session.get(AreaPlanRow, area)
+            if row is None:
+                raise NotFoundError(f"area {area!r} has no plan: upload its image first")
+            row.placement = placement
+            row.updated_at = now
+            row.updated_by = actor
+            await session.flush()
+            return self._plan(row, with_image=False)
+
+    @_upstream
+    async def delete_plan(self, area: str) -> None:
+        async with self._session() as session, session.begin():
+            row = await session.get(AreaPlanRow, area)
+            if row is None:
+                raise NotFoundError(f"area {area!r} has no plan")
+            await session.delete(row)
+
     def _session(self) -> AsyncSession:
         return self._sessions()
 

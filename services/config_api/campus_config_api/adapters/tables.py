@@ -6,12 +6,14 @@ from __future__ import annotations
 import datetime as dt
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, ForeignKey, Integer, String, Text, UniqueConstraint
+from sqlalchemy import JSON, DateTime, ForeignKey, Integer, LargeBinary, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 ID_LEN = 63
 ACTOR_LEN = 200
 ACTION_LEN = 40
+AREA_LEN = 80
+CONTENT_TYPE_LEN = 40
 
 
 class Base(DeclarativeBase):
@@ -68,3 +70,20 @@ class TombstoneRow(Base):
 
     camera_id: Mapped[str] = mapped_column(String(ID_LEN), primary_key=True)
     deleted_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True))
+
+
+class AreaPlanRow(Base):
+    """A campus area's floor plan or basemap: the image (PNG, JPEG or WebP, size-limited) and where it lies
+    on the campus map (``placement``: origin, width in metres, rotation; null until calibrated)."""
+
+    __tablename__ = "area_plans"
+
+    area: Mapped[str] = mapped_column(String(AREA_LEN), primary_key=True)
+    content_type: Mapped[str] = mapped_column(String(CONTENT_TYPE_LEN))
+    image: Mapped[bytes] = mapped_column(LargeBinary)
+    width_px: Mapped[int] = mapped_column(Integer)
+    height_px: Mapped[int] = mapped_column(Integer)
+    sha256: Mapped[str] = mapped_column(String(64))
+    placement: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    updated_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True))
+    updated_by: Mapped[str] = mapped_column(String(ACTOR_LEN))

@@ -16,6 +16,7 @@ from campus_config_api.api import (
     configs,
     geometry,
     health,
+    plans,
     services,
     snapshots,
 )
@@ -54,6 +55,7 @@ ROUTERS = (
     snapshots.router,
     configs.device_router,
     campus.router,
+    plans.router,
     health.router,
 )
 

@@ -10,6 +10,7 @@ Which statuses an operation declares follows from what it has (the same rules th
 - a body: 413 (``max_body_bytes``);
 - a camera, revision, zone, line or snapshot in the path: 404;
 - a write (POST, PUT, DELETE): 409 (exists already, or ``base_rev`` is no longer the head);
+- an area plan's image upload is a write without ``base_rev`` and no conflict: ``NO_CONFLICT``;
 - ``EXTRA`` lists the operation-specific ones (a snapshot waits for a detector: 503, 504; an association's
   body names cameras: 404).
 """
@@ -23,6 +24,14 @@ from pydantic import BaseModel, ConfigDict, Field
 from campus_config_api.http import PROBLEM_BASE, PROBLEM_JSON
 
 WRITE_METHODS = frozenset({"post", "put", "delete", "patch"})
+#: Writes that cannot conflict (no revision, nothing that exists already).
+NO_CONFLICT = frozenset(
+    {
+        ("put", "/api/v1/areas/{area}/plan/image"),
+        ("put", "/api/v1/areas/{area}/plan/placement"),
+        ("delete", "/api/v1/areas/{area}/plan"),
+    }
+)
 #: Operation-specific statuses, by (method, path).
 EXTRA: dict[tuple[str, str], tuple[int, ...]] = {
     ("post", "/api/v1/cameras/{camera_id}/snapshot"): (503, 504),
@@ -127,8 +136,10 @@ def statuses_of(method: str, path: str, operation: dict[str, Any]) -> list[int]:
         out.add(413)
     if any(p.get("in") == "path" for p in params):
         out.add(404)
-    if method in WRITE_METHODS and operation.get("security"):
+    if method in WRITE_METHODS and operation.get("security") and (method, path) not in NO_CONFLICT:
         out.add(409)
+    if (method, path) == ("put", "/api/v1/areas/{area}/plan/image"):
+        out |= {413, 422}  # its body is raw bytes (no requestBody parameters FastAPI would see)
     return sorted(out)
 
 

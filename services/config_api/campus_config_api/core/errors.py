@@ -55,6 +55,14 @@ class InvalidConfigError(ConfigApiError):
         self.problems = problems
 
 
+class TooLargeError(ConfigApiError):
+    """An upload over its own size limit (the request body limit is the HTTP layer's)."""
+
+    status = 413
+    title = "Content too large"
+    slug = "too-large"
+
+
 class AuthenticationError(ConfigApiError):
     """No bearer token, or one that does not verify (signature, issuer, audience, time, algorithm)."""
 

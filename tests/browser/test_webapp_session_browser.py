@@ -16,12 +16,16 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
+import cv2
 import httpx
+import numpy as np
 import pytest
 from campus_shared.codec import encode
 from campus_shared.paths import REPO_ROOT, default_data_dir
@@ -46,6 +50,13 @@ CHROMIUM_ARGS = [
     "--no-first-run",
     "--disable-dev-shm-usage",
 ]
+#: Where the pages' screenshots go: docs/screenshots with CAMPUS_SCREENSHOTS=1 (`make screenshots`), else a
+#: temporary folder (as in test_webapp_browser.py).
+SCREENSHOTS = (
+    REPO_ROOT / "docs" / "screenshots"
+    if os.environ.get("CAMPUS_SCREENSHOTS") == "1"
+    else Path(tempfile.gettempdir()) / "campus-screenshots"
+)
 #: Access token lifetime of this file's provider (Keycloak's default is 300 s).
 TOKEN_TTL_S = 30
 START_TIMEOUT_S = 60.0
@@ -161,6 +172,11 @@ def browser() -> Iterator[Browser]:
             b.close()
 
 
+def _shot(page: Page, name: str) -> None:
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SCREENSHOTS / name), full_page=True)
+
+
 def _offline(page: Page, refused: list[str]) -> None:
     """Every request outside 127.0.0.1 is aborted (and recorded): the page must do without them."""
 
@@ -209,6 +225,7 @@ def test_docs_render_offline_and_sign_in_through_the_provider(api: str, browser:
     page.locator(".opblock").first.wait_for()
     assert page.locator(".opblock").count() > 30
     assert page.locator(".opblock-summary-path", has_text="/api/v1/cameras/{camera_id}/config").count() >= 1
+    _shot(page, "docs.png")
 
     # "Authorize": the OpenID Connect scheme, authorization code + PKCE, through the provider's login page
     page.click("button.authorize")
@@ -285,6 +302,7 @@ def test_a_viewer_cannot_reach_a_save_button(api: str, browser: Browser) -> None
     assert page.locator("#settings textarea").count() == 0
     assert "1 zone, 1 line" in page.locator("#drawn-summary").inner_text()
     assert "map calibration: homography" in page.locator("#drawn-summary").inner_text()
+    _shot(page, "settings-viewer.png")
     page.locator("#advanced > summary").click()
     assert page.get_by_label("Smooth less when detections are confident").is_visible()
 
@@ -494,3 +512,57 @@ def test_map_keeps_the_users_view_and_reds_only_alerted_zones(
     assert page.locator("#alerts .alert").count() == 0
     assert not errors, errors
     context.close()
+
+
+@pytest.mark.timeout(300)
+def test_an_admin_uploads_and_places_a_floor_plan_that_a_viewer_sees(
+    api: str, browser: Browser, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    picture = np.full((200, 300, 3), 235, np.uint8)
+    cv2.rectangle(picture, (20, 20), (280, 180), (90, 90, 90), 4)
+    plan = tmp_path_factory.mktemp("plan") / "floor.png"
+    cv2.imwrite(str(plan), picture)
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    _sign_in_app(page, api, ADMIN)
+    page.goto(f"{api}/#/map")
+    page.locator("#plan-form").wait_for()
+    # a wrong file is refused with the API's reason, at the form
+    text_file = plan.with_suffix(".txt")
+    text_file.write_text("not an image")
+    page.fill("#plan-area", "test plaza")
+    page.set_input_files("#plan-file", str(text_file))
+    page.click("#plan-save")
+    page.locator("#plan-errors").get_by_text("not a PNG, JPEG or WebP image").wait_for()
+    # the real one, placed 40 m wide from (-5, -5)
+    page.set_input_files("#plan-file", str(plan))
+    page.fill("#plan-x", "-5")
+    page.fill("#plan-y", "-5")
+    page.fill("#plan-width", "40")
+    page.click("#plan-save")
+    image = page.locator('#campus-map image.plan[data-area="test plaza"]')
+    image.wait_for()
+    assert image.get_attribute("width") == "40"
+    assert abs(float(image.get_attribute("height") or 0) - 40 * 200 / 300) < 1e-6
+    assert (image.get_attribute("href") or "").startswith("blob:")
+    assert "40 m wide" in page.locator('#plans li[data-area="test plaza"]').inner_text()
+    # the map was fitted again to take the plan in: its corner (-5, -5) is in view
+    x, y, _, _ = (float(v) for v in (page.locator("#campus-map").get_attribute("viewBox") or "").split())
+    assert x <= -5
+    assert y <= -5
+    _shot(page, "map-plan.png")
+    context.close()
+
+    viewer = browser.new_context()
+    page = viewer.new_page()
+    page.set_default_timeout(WAIT_MS)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    _sign_in_app(page, api, VIEWER)
+    page.goto(f"{api}/#/map")
+    page.locator('#campus-map image.plan[data-area="test plaza"]').wait_for()
+    assert page.locator("#plan-form").count() == 0
+    assert not errors, errors
+    viewer.close()

@@ -38,3 +38,13 @@ export const get = (path) => request('GET', path);
 export const put = (path, body) => request('PUT', path, body);
 export const post = (path, body) => request('POST', path, body);
 export const del = (path) => request('DELETE', path);
+
+// PUT raw bytes (a file) with the bearer token; the JSON answer, or an ApiProblem.
+export async function upload(path, blob) {
+  const t = await token();
+  const headers = { Accept: 'application/json', 'Content-Type': blob.type || 'application/octet-stream' };
+  if (t) headers.Authorization = `Bearer ${t}`;
+  const r = await fetch(`${API}${path}`, { method: 'PUT', headers, body: blob });
+  if (!r.ok) throw new ApiProblem(r.status, await r.json().catch(() => ({})));
+  return r.json();
+}

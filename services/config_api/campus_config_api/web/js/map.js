@@ -4,9 +4,12 @@
 // zooms (wheel, + / −) and pans (drag, arrow keys); "Fit" fits again. A scale bar and a north arrow
 // (north from the map_north_deg setting) are drawn in the corner. Labels are placed where they do not
 // overlap one another. A zone is red ("crowded") exactly when it has a crowd alert: the list and the
-// colour come from one rule (alertKeys below).
-import { get, ApiProblem } from './api.js';
-import { h, s, clear, ago } from './dom.js';
+// colour come from one rule (alertKeys below). An area's floor plan or basemap (GET /areas/plans, placed
+// by origin, width in metres and rotation) is drawn under the zones; admins upload and place it in the
+// "Floor plans" panel.
+import { get, put, request, upload, ApiProblem } from './api.js';
+import { h, s, clear, ago, toast } from './dom.js';
+import { isAdmin } from './auth.js';
 
 const POLL_MS = 2000;
 const PAD_M = 2;
@@ -72,6 +75,9 @@ export async function mapPage(main, mapSettings = {}) {
   const alerts = h('ul', { id: 'alerts' });
   const flowsList = h('ul', { id: 'flows' });
   const notes = h('p', { class: 'muted small', id: 'map-notes' });
+  const planList = h('ul', { id: 'plans' });
+  const planForm = isAdmin() ? planEditor() : null;
+  const planUrls = {}; // sha256 -> object URL of the fetched image
   clear(main).append(h('section', {},
     h('h1', { id: 'map-title' }, 'Campus map'), desc,
     h('div', { class: 'map-layout' },
@@ -87,6 +93,7 @@ export async function mapPage(main, mapSettings = {}) {
         h('h2', { class: 'small-h' }, 'Flows today'), flowsList,
         h('h2', { class: 'small-h' }, 'Zones'),
         h('table', { id: 'occupancy' }, h('thead', {}, h('tr', {}, ['Zone', 'People', 'Capacity', 'Updated'].map((t) => h('th', { scope: 'col' }, t)))), table),
+        h('h2', { class: 'small-h' }, 'Floor plans'), planList, planForm,
         notes)),
   ));
 
@@ -133,20 +140,28 @@ export async function mapPage(main, mapSettings = {}) {
   });
 
   async function refresh() {
-    const [zones, occ, counts, associations, peopleNow, flows, crowd] = await Promise.all([
+    const [zones, occ, counts, associations, peopleNow, flows, crowd, plans] = await Promise.all([
       get('/campus/zones'), get('/campus/occupancy'), get('/campus/counts/today'), get('/associations'),
-      optional('/campus/people'), optional('/campus/flows/today'), optional('/campus/alerts'),
+      optional('/campus/people'), optional('/campus/flows/today'), optional('/campus/alerts'), optional('/areas/plans'),
     ]);
-    last = { zones, occ, counts, associations, peopleNow, flows, crowd };
+    for (const p of plans || []) {
+      if (p.placement && !planUrls[p.sha256]) {
+        const r = await request('GET', `/areas/${encodeURIComponent(p.area)}/plan/image`, undefined, { raw: true });
+        planUrls[p.sha256] = URL.createObjectURL(await r.blob());
+      }
+    }
+    last = { zones, occ, counts, associations, peopleNow, flows, crowd, plans: plans || [] };
     redraw();
     svg.dataset.polls = String(Number(svg.dataset.polls || 0) + 1);
   }
 
   // The extent: the zones and the people seen at the time, plus a margin; fitted again only when the set
   // of zones changes or the user asks (Fit), never on a plain poll.
-  function fit(mapped, people) {
-    const key = mapped.map((z) => `${z.camera_id}/${z.zone}:${z.polygon_map_m.flat().join(',')}`).join(';');
-    const pts = mapped.flatMap((z) => z.polygon_map_m);
+  function fit(mapped, people, plans) {
+    const placed = plans.filter((p) => p.corners_m);
+    const key = mapped.map((z) => `${z.camera_id}/${z.zone}:${z.polygon_map_m.flat().join(',')}`).join(';')
+      + placed.map((p) => `|${p.area}:${p.corners_m.flat().join(',')}`).join('');
+    const pts = [...mapped.flatMap((z) => z.polygon_map_m), ...placed.flatMap((p) => p.corners_m)];
     for (const p of people) if (p.foot_map_m) pts.push(p.foot_map_m);
     // fixed once it covers something, until the zones change (or Fit)
     if (extent && key === extentKey && (!extent.empty || !pts.length)) return;
@@ -161,14 +176,14 @@ export async function mapPage(main, mapSettings = {}) {
 
   function redraw() {
     if (!last) return;
-    const { zones, occ, counts, associations, peopleNow, flows, crowd } = last;
+    const { zones, occ, counts, associations, peopleNow, flows, crowd, plans } = last;
     const people = peopleNow ? peopleNow.people : null;
     const occOf = Object.fromEntries(occ.zones.map((z) => [`${z.camera_id}/${z.zone}`, z]));
     // one rule for red and for the alert list: crowded now (occupancy) or an active crowd alert (events)
     const crowdedNow = occ.zones.filter((z) => z.crowded);
     const alertKeys = new Set([...crowdedNow.map((z) => `${z.camera_id}/${z.zone}`), ...(crowd?.active || []).map((a) => `${a.camera_id}/${a.zone}`)]);
     const mapped = zones.filter((z) => z.polygon_map_m);
-    fit(mapped, people || []);
+    fit(mapped, people || [], plans);
     const [x0, y0, x1, y1] = [view.x, view.y, view.x + view.w, view.y + view.h];
     const span = Math.max(view.w, view.h);
     svg.setAttribute('viewBox', `${view.x} ${view.y} ${view.w} ${view.h}`);
@@ -177,6 +192,13 @@ export async function mapPage(main, mapSettings = {}) {
     const placed = []; // labels placed so far (zone names, flow counts, people ids), to keep them apart
     svg.append(s('defs', {}, s('marker', { id: 'flowhead', viewBox: '0 0 10 10', refX: 8, refY: 5, markerWidth: 4, markerHeight: 4, orient: 'auto-start-reverse' }, s('path', { d: 'M0 0L10 5L0 10z', class: 'flowhead' }))));
     svg.append(s('rect', { x: x0, y: y0, width: x1 - x0, height: y1 - y0, class: 'ground' }));
+    for (const p of plans) {
+      if (!p.placement || !planUrls[p.sha256]) continue;
+      const { origin_m: [ox, oy], width_m: w, rotation_deg: deg } = p.placement;
+      svg.append(s('image', { class: 'plan', href: planUrls[p.sha256], x: ox, y: oy, width: w, height: w * p.height_px / p.width_px,
+        preserveAspectRatio: 'none', transform: `rotate(${deg} ${ox} ${oy})`, dataset: { area: p.area } }));
+    }
+    renderPlans(plans);
     // grid every 5 m
     for (let gx = Math.ceil(x0 / 5) * 5; gx < x1; gx += 5) svg.append(s('line', { class: 'grid', x1: gx, y1: y0, x2: gx, y2: y1 }));
     for (let gy = Math.ceil(y0 / 5) * 5; gy < y1; gy += 5) svg.append(s('line', { class: 'grid', x1: x0, y1: gy, x2: x1, y2: gy }));
@@ -295,6 +317,51 @@ export async function mapPage(main, mapSettings = {}) {
     ].join(' ');
     const total = occ.zones.reduce((a, z) => a + z.people, 0);
     desc.textContent = `${mapped.length} zones on the map, ${total} people in zones, ${(people || []).length} people tracked, ${crowdedNow.length} crowded.`;
+  }
+
+  function renderPlans(plans) {
+    clear(planList);
+    for (const p of plans) {
+      planList.append(h('li', { dataset: { area: p.area } }, `${p.area}: ${p.width_px}×${p.height_px} px, `,
+        p.placement ? `${p.placement.width_m} m wide at (${p.placement.origin_m.join(', ')}) m, ${p.placement.rotation_deg}°` : 'not placed yet'));
+    }
+    if (!plans.length) planList.append(h('li', { class: 'muted' }, 'None.'));
+  }
+
+  // Admins: upload an area's image (PNG, JPEG or WebP) and place it: the map metres of its top-left
+  // corner, its width in metres and its rotation (clockwise). The image is optional when only moving it.
+  function planEditor() {
+    const num = (id, text, value, attrs = {}) => [h('label', { for: id }, text), h('input', { id, type: 'number', step: 'any', value, ...attrs })];
+    const area = h('input', { id: 'plan-area', list: 'plan-areas', required: true });
+    const areas = h('datalist', { id: 'plan-areas' });
+    get('/campus/cameras').then((cams) => {
+      for (const a of new Set(cams.map((c) => c.area).filter(Boolean))) areas.append(h('option', { value: a }));
+    }).catch(() => {});
+    const file = h('input', { id: 'plan-file', type: 'file', accept: 'image/png,image/jpeg,image/webp' });
+    const errors = h('div', { id: 'plan-errors', role: 'alert' });
+    const form = h('form', { id: 'plan-form', class: 'plan-form' },
+      h('label', { for: 'plan-area' }, 'Area'), area, areas,
+      h('label', { for: 'plan-file' }, 'Image (PNG, JPEG or WebP)'), file,
+      ...num('plan-x', 'Top-left corner x (m)', 0), ...num('plan-y', 'Top-left corner y (m)', 0),
+      ...num('plan-width', 'Width (m)', 50, { min: 0.01 }), ...num('plan-rotation', 'Rotation (degrees, clockwise)', 0),
+      errors, h('button', { type: 'submit', class: 'primary', id: 'plan-save' }, 'Upload and place'));
+    form.addEventListener('submit', async (e) => {
+      e.preventDefault();
+      clear(errors);
+      const path = `/areas/${encodeURIComponent(area.value.trim())}/plan`;
+      try {
+        if (file.files[0]) await upload(`${path}/image`, file.files[0]);
+        const v = (id) => Number(form.querySelector(`#${id}`).value);
+        await put(`${path}/placement`, { origin_m: [v('plan-x'), v('plan-y')], width_m: v('plan-width'), rotation_deg: v('plan-rotation') });
+        toast(`Floor plan of ${area.value.trim()} saved`);
+        extent = null; extentKey = '';
+        await refresh();
+      } catch (err) {
+        if (!(err instanceof ApiProblem)) throw err;
+        errors.append(h('p', { class: 'error' }, `${err.title}: ${err.message}`));
+      }
+    });
+    return form;
   }
 
   // A scale bar (a round length about a fifth of the view) and a north arrow, bottom left of the view.

@@ -360,7 +360,7 @@ def test_an_admin_edits_for_two_minutes_across_30_s_tokens_without_a_sign_in_pro
         else:
             page.goto(f"{api}/#/cameras/cam1/draw")
             page.locator("#items button", has_text="plaza").click()
-            page.get_by_label("Capacity (people, empty: none)").fill(str(saves))
+            page.get_by_label("Capacity (people, empty: none)").fill(str(100 + saves))  # always a change
             page.click("#save-drawing")
         page.locator("#toast").get_by_text(f"Saved: revision {start_rev + saves}").wait_for()
         assert page.locator("#sign-in").count() == 0

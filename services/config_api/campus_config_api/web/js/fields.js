@@ -60,7 +60,7 @@ export const FIELDS = {
   'reid.max_travel_s': ['Longest walk between cameras (seconds)', true],
   'reid.max_position_offset_norm': ['Largest offset along the two lines', false],
   'reid.entry_timeout_s': ['Decide about a new arrival after (seconds)', false],
-  'scene.unattended_after_s': ['Bag unattended after (seconds)', true],
+  'scene.unattended_after_s': ['Bag unattended after (seconds)', true, 'how long a bag may stay without its owner before an alert'],
   'scene.carry_min_overlap': ['Bag carried when this much inside a person', false],
   'scene.stitch_s': ['Rejoin a person lost for up to (seconds)', false],
   'scene.stitch_dist_norm': ['Rejoin within this distance (fraction of the frame)', false],

@@ -189,7 +189,12 @@ export async function mapPage(main, mapSettings = {}) {
     svg.setAttribute('viewBox', `${view.x} ${view.y} ${view.w} ${view.h}`);
     clear(svg);
     const u = span / 100; // one hundredth of the view, for sizes
-    const placed = []; // labels placed so far (zone names, flow counts, people ids), to keep them apart
+    // labels placed so far (zone names, flow counts, people ids), to keep them apart; the scale bar's and
+    // the north arrow's corners are taken from the start
+    const placed = [
+      { x: x0, y: y1 - 10.5 * u, w: (x1 - x0) / 5 + 5 * u, h: 10.5 * u },
+      { x: x1 - 9 * u, y: y0, w: 9 * u, h: 13 * u },
+    ];
     svg.append(s('defs', {}, s('marker', { id: 'flowhead', viewBox: '0 0 10 10', refX: 8, refY: 5, markerWidth: 4, markerHeight: 4, orient: 'auto-start-reverse' }, s('path', { d: 'M0 0L10 5L0 10z', class: 'flowhead' }))));
     svg.append(s('rect', { x: x0, y: y0, width: x1 - x0, height: y1 - y0, class: 'ground' }));
     for (const p of plans) {

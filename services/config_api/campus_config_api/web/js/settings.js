@@ -110,12 +110,12 @@ function leaves(schema, config) {
   return out;
 }
 
-function drawnSummary(config, cameraId) {
+function drawnSummary(config, cameraId, admin) {
   const n = (k, one, many) => { const c = (config[k] || []).length; return `${c} ${c === 1 ? one : many}`; };
   const calib = config.map_calibration ? `map calibration: ${config.map_calibration.method}` : 'no map calibration';
   return h('div', { class: 'note', id: 'drawn-summary' },
     `${n('zones', 'zone', 'zones')}, ${n('lines', 'line', 'lines')}, ${n('remove_areas', 'remove area', 'remove areas')}, ${calib}. `,
-    h('a', { href: `#/cameras/${cameraId}/draw` }, 'Edit them in the drawing editor'), '.');
+    h('a', { href: `#/cameras/${cameraId}/draw` }, admin ? 'Edit them in the drawing editor' : 'See them in the drawing editor'), '.');
 }
 
 function clearErrors(form) {
@@ -163,7 +163,7 @@ export async function settingsPage(main, cameraId, schema) {
       group(false));
     // a viewer reads the settings: every control disabled, no Save button (the API would refuse it: 403)
     const body = h('fieldset', { class: 'plain', id: 'settings-fields', disabled: !admin },
-      h('h2', { class: 'group' }, 'Basic settings'), group(true), drawnSummary(config, cameraId), advanced);
+      h('h2', { class: 'group' }, 'Basic settings'), group(true), drawnSummary(config, cameraId, admin), advanced);
     form.append(
       admin ? null : h('p', { class: 'note', id: 'read-only' }, 'Read-only: your role (viewer) may look at the settings but not change them.'),
       body,

@@ -17,7 +17,7 @@ const routes = [
   [/^#\/cameras\/([a-z0-9_-]+)\/settings$/, 'cameras', (m) => settingsPage(main, m[1], webConfig.camera_schema)],
   [/^#\/cameras\/([a-z0-9_-]+)\/draw$/, 'cameras', (m) => editorPage(main, m[1])],
   [/^#\/associations$/, 'associations', () => associationsPage(main)],
-  [/^#\/map$/, 'map', () => mapPage(main)],
+  [/^#\/map$/, 'map', () => mapPage(main, webConfig.map || {})],
 ];
 
 function signInPage(error) {
@@ -82,6 +82,8 @@ async function start() {
     signInPage(err.message);
     return;
   }
+  auth.resume();
+  auth.onSessionEnd((reason) => { renderWho(); signInPage(reason); });
   document.body.dataset.role = auth.roles().includes('admin') ? 'admin' : 'viewer';
   renderWho();
   window.addEventListener('hashchange', route);

@@ -4,6 +4,7 @@
 // (Shift: faster), Delete removes it; Enter finishes a shape, Escape cancels the tool.
 import { get, put, request, ApiProblem } from './api.js';
 import { h, s, clear, toast } from './dom.js';
+import { isAdmin } from './auth.js';
 
 const STEP = 0.005;
 const FAST_STEP = 0.025;
@@ -19,6 +20,8 @@ function uniqueName(items, stem) {
 
 export async function editorPage(main, cameraId) {
   let config = await get(`/cameras/${cameraId}/config`);
+  // a viewer sees the drawing: no tools, no Save, points cannot be moved, properties disabled
+  const admin = isAdmin();
   const st = {
     zones: structuredClone(config.zones),
     lines: structuredClone(config.lines),
@@ -36,7 +39,7 @@ export async function editorPage(main, cameraId) {
   const snapNote = h('p', { class: 'muted', id: 'snapshot-note' });
   const toolNote = h('p', { class: 'tool-note', id: 'tool-note', 'aria-live': 'polite' });
   const list = h('div', { id: 'items' });
-  const props = h('div', { id: 'props' });
+  const props = h('fieldset', { id: 'props', class: 'plain', disabled: !admin });
   const fitBox = h('div', { id: 'fit', 'aria-live': 'polite' });
   const summary = h('div', { id: 'editor-errors', role: 'alert' });
 
@@ -48,14 +51,16 @@ export async function editorPage(main, cameraId) {
     h('div', { class: 'editor' },
       h('div', { class: 'stage-wrap' }, stage, toolNote),
       h('aside', { class: 'panel' },
-        h('div', { class: 'tools', role: 'toolbar', 'aria-label': 'Drawing tools' },
-          toolButton('zones', 'New zone'), toolButton('lines', 'New line'), toolButton('remove_areas', 'New remove area'),
-          toolButton('pairs', 'Map point pair'),
-          h('button', { type: 'button', id: 'finish', onclick: finishShape }, 'Finish shape'),
-          h('button', { type: 'button', id: 'cancel-tool', onclick: () => setTool(null) }, 'Cancel')),
+        admin
+          ? h('div', { class: 'tools', role: 'toolbar', 'aria-label': 'Drawing tools' },
+            toolButton('zones', 'New zone'), toolButton('lines', 'New line'), toolButton('remove_areas', 'New remove area'),
+            toolButton('pairs', 'Map point pair'),
+            h('button', { type: 'button', id: 'finish', onclick: finishShape }, 'Finish shape'),
+            h('button', { type: 'button', id: 'cancel-tool', onclick: () => setTool(null) }, 'Cancel'))
+          : h('p', { class: 'note', id: 'read-only' }, 'Read-only: your role (viewer) may look at the drawing but not change it.'),
         summary, list, props, fitBox,
         h('div', { class: 'bar' },
-          h('button', { type: 'button', class: 'primary', id: 'save-drawing', onclick: save }, 'Save (new revision)'),
+          admin ? h('button', { type: 'button', class: 'primary', id: 'save-drawing', onclick: save }, 'Save (new revision)') : null,
           h('span', { class: 'muted', id: 'revision' }, `revision ${config.revision}`)),
       ),
     ),
@@ -163,6 +168,7 @@ export async function editorPage(main, cameraId) {
     const c = s('circle', { class: 'handle', cx: p[0] * W, cy: p[1] * H, r, tabindex: 0, role: 'button',
       'aria-label': `${KIND_LABEL[kind]} ${name}, point ${k + 1} at ${p[0].toFixed(3)}, ${p[1].toFixed(3)}`,
       dataset: { kind, index, k } });
+    if (!admin) return c;
     c.addEventListener('pointerdown', (ev) => {
       ev.preventDefault(); c.setPointerCapture(ev.pointerId); select(kind, index, false);
       const move = (e) => { setPoint(kind, index, k, pointFrom(e)); c.setAttribute('cx', pointFrom(e)[0] * W); c.setAttribute('cy', pointFrom(e)[1] * H); drawShapes(); };
@@ -253,9 +259,9 @@ export async function editorPage(main, cameraId) {
         ul.append(h('li', { dataset: { field: `${kind === 'pairs' ? 'map_calibration.pairs' : kind}.${i}` }, class: isSel ? 'selected' : '' },
           h('button', { type: 'button', class: 'link', 'aria-pressed': String(isSel), onclick: () => select(kind, i) }, item.name ?? `P${i + 1}`),
           h('span', { class: 'muted small' }, ` ${pointsOf(kind, item).length} pt${err}`),
-          h('button', { type: 'button', class: 'danger small', 'aria-label': `Delete ${KIND_LABEL[kind]} ${item.name ?? i + 1}`, onclick: () => {
+          admin ? h('button', { type: 'button', class: 'danger small', 'aria-label': `Delete ${KIND_LABEL[kind]} ${item.name ?? i + 1}`, onclick: () => {
             items.splice(i, 1); st.selected = null; st.dirty = true; renderProps(); draw(); if (kind === 'pairs') refit();
-          } }, 'Delete'),
+          } }, 'Delete') : null,
           h('div', { class: 'field-error' })));
       });
       list.append(ul);
@@ -324,6 +330,16 @@ export async function editorPage(main, cameraId) {
   async function save() {
     clear(summary);
     for (const el of list.querySelectorAll('.field-error')) el.textContent = '';
+    if (st.draft.length) {
+      // an unfinished shape is never saved nor dropped silently: the user finishes or cancels it
+      const kind = st.tool;
+      summary.append(h('p', { class: 'error', id: 'draft-blocks-save', tabindex: -1 },
+        `Not saved: the ${KIND_LABEL[kind].toLowerCase()} you are drawing has ${st.draft.length} of at least ${MIN_POINTS[kind]} points. `
+        + 'Add points and press Finish shape, or Cancel it, then save.'));
+      summary.querySelector('p').focus();
+      return;
+    }
+    const before = config.revision;
     const doc = { ...config, zones: st.zones, lines: st.lines, remove_areas: st.remove_areas };
     if (st.pairs.length) doc.map_calibration = { method: 'homography', pairs: st.pairs };
     else if (config.map_calibration?.method === 'homography') doc.map_calibration = null;
@@ -331,7 +347,8 @@ export async function editorPage(main, cameraId) {
       config = await put(`/cameras/${cameraId}/config?base_revision=${config.revision}`, doc);
       st.dirty = false;
       main.querySelector('#revision').textContent = `revision ${config.revision}`;
-      toast(`Saved: revision ${config.revision}`);
+      // the API writes no revision for a document equal to the head (it answers with the head)
+      toast(config.revision === before ? `Nothing changed: still revision ${before}` : `Saved: revision ${config.revision}`);
     } catch (err) {
       if (!(err instanceof ApiProblem)) throw err;
       summary.append(h('p', { class: 'error' }, `${err.title}: ${err.message}`),

@@ -13,8 +13,19 @@ from __future__ import annotations
 import re
 from typing import Annotated, Literal, Self
 
-from pydantic import AfterValidator, AwareDatetime, BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    AfterValidator,
+    AwareDatetime,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
+from campus_shared import bounds as b
+from campus_shared.sources import source_kind, source_problem
 from campus_shared.validation import polygon_problem
 
 #: Identifiers that end up in MQTT topics and InfluxDB tags: lower case, no separators or wildcards.
@@ -25,7 +36,14 @@ CameraId = Annotated[str, Field(pattern=ID_PATTERN, description="lower-case id: 
 Name = Annotated[str, Field(min_length=1, max_length=80)]
 UnitFloat = Annotated[float, Field(ge=0.0, le=1.0)]
 PointNorm = tuple[UnitFloat, UnitFloat]
-PointMap = tuple[float, float]
+MapMetres = Annotated[float, Field(ge=-b.MAP_MAX_ABS_M, le=b.MAP_MAX_ABS_M)]
+PointMap = tuple[MapMetres, MapMetres]
+FrameSide = Annotated[int, Field(ge=b.FRAME_SIDE_MIN_PX, le=b.FRAME_SIDE_MAX_PX)]
+InputSide = Annotated[
+    int, Field(ge=b.INPUT_SIDE_MIN_PX, le=b.INPUT_SIDE_MAX_PX, multiple_of=b.INPUT_SIDE_STEP_PX)
+]
+ClassId = Annotated[int, Field(ge=0, lt=b.MAX_CLASS_COUNT)]
+Duration = Annotated[float, Field(ge=0.0, le=b.MAX_DURATION_S)]
 
 
 def _check_polygon(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -35,7 +53,9 @@ def _check_polygon(points: list[tuple[float, float]]) -> list[tuple[float, float
     return points
 
 
-PolygonNorm = Annotated[list[PointNorm], Field(max_length=64), AfterValidator(_check_polygon)]
+PolygonNorm = Annotated[
+    list[PointNorm], Field(max_length=b.MAX_POLYGON_POINTS), AfterValidator(_check_polygon)
+]
 
 #: COCO ids of the seed's classes: person, backpack, handbag, suitcase.
 SEED_CLASSES = (0, 24, 26, 28)
@@ -44,7 +64,8 @@ CARRIED_CLASSES = (24, 26, 28)
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", str_strip_whitespace=True)
+    # NaN and Infinity are refused everywhere (JSON has neither; stored they would come back as null).
+    model_config = ConfigDict(frozen=True, extra="forbid", str_strip_whitespace=True, allow_inf_nan=False)
 
 
 class DetectorSettings(_Strict):
@@ -53,12 +74,18 @@ class DetectorSettings(_Strict):
     model: str = Field(
         "yolox_nano_dynamic_hw.onnx", description="detector file in the models folder (seed: weights)"
     )
-    input_size_hw: tuple[int, int] = Field(
-        (576, 768), description="network input height, width in pixels; multiples of 32 (seed: img_size)"
+    input_size_hw: tuple[InputSide, InputSide] = Field(
+        (576, 768),
+        description="network input height, width in pixels: 64 to 1280 in multiples of 32; models with a "
+        "fixed input (bounds.DETECTOR_MODELS) run at theirs (seed: img_size)",
     )
     conf_thres: float = Field(0.4, ge=0.0, le=1.0, description="minimum detection score (seed: conf_thres)")
     iou_thres: float = Field(0.45, ge=0.0, le=1.0, description="NMS IoU (seed: iou_thres)")
-    classes: tuple[int, ...] = Field(SEED_CLASSES, description="COCO class ids to keep (seed: classes)")
+    classes: tuple[ClassId, ...] = Field(
+        SEED_CLASSES,
+        max_length=b.MAX_CLASS_COUNT,
+        description="COCO class ids to keep, below the model's class count (seed: classes)",
+    )
     cmc_method: Literal["none", "sparse_flow"] = Field(
         "none",
         description="camera motion compensation sent to the tracker; the seed's 'orb' maps to 'sparse_flow'",
@@ -69,16 +96,51 @@ class DetectorSettings(_Strict):
     embedding_model: str = Field("osnet_x0_25_msmt17.onnx", description="ReID embedder in the models folder")
     max_embeddings_per_frame: int = Field(8, ge=0, le=256, description="embedding budget per frame")
 
-    @model_validator(mode="after")
-    def _input_multiple_of_32(self) -> Self:
-        h, w = self.input_size_hw
-        if h % 32 or w % 32 or h < 32 or w < 32:
-            raise ValueError(f"input_size_hw must be positive multiples of 32, got {h}x{w}")
-        return self
+    @field_validator("model")
+    @classmethod
+    def _shipped_detector(cls, value: str) -> str:
+        problem = b.detector_model_problem(value)
+        if problem is not None:
+            raise ValueError(problem)
+        return value
+
+    @field_validator("embedding_model")
+    @classmethod
+    def _shipped_embedder(cls, value: str) -> str:
+        problem = b.embedding_model_problem(value)
+        if problem is not None:
+            raise ValueError(problem)
+        return value
+
+    @field_validator("classes", mode="before")
+    @classmethod
+    def _not_too_many_classes(cls, value: object) -> object:
+        # before the items: 100 000 bad ids would otherwise be 100 000 errors in one answer
+        if isinstance(value, list | tuple) and len(value) > b.MAX_CLASS_COUNT:
+            raise ValueError(f"at most {b.MAX_CLASS_COUNT} class ids, got {len(value)}")
+        return value
+
+    @field_validator("classes")
+    @classmethod
+    def _classes_of_the_model(cls, value: tuple[int, ...], info: ValidationInfo) -> tuple[int, ...]:
+        if not value:
+            raise ValueError("at least one class id")
+        model = info.data.get("model")
+        if isinstance(model, str):  # absent when the model itself failed: its own error says why
+            problem = b.classes_problem(value, model)
+            if problem is not None:
+                raise ValueError(problem)
+        return value
+
+    @property
+    def effective_input_hw(self) -> tuple[int, int]:
+        """The network input the detector runs at (the model's fixed size, else ``input_size_hw``)."""
+        return b.input_size_for(self.model, self.input_size_hw)
 
 
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 NonNegative = Annotated[float, Field(ge=0.0)]
+KalmanWeight = Annotated[float, Field(ge=0.0, le=b.MAX_KALMAN_WEIGHT)]
 
 
 class TrackerSettings(_Strict):
@@ -103,25 +165,27 @@ class TrackerSettings(_Strict):
     track_buffer_s: Annotated[float, Field(ge=0.0, le=600.0)] | None = Field(
         None, description="how long a lost track is kept, seconds"
     )
-    aspect_ratio_thresh: Annotated[float, Field(gt=0.0)] | None = Field(
+    aspect_ratio_thresh: Annotated[float, Field(gt=0.0, le=b.MAX_ASPECT_RATIO)] | None = Field(
         None, description="w/h above: not a person"
     )
-    min_box_area: NonNegative | None = Field(
+    min_box_area: Annotated[float, Field(ge=0.0, le=b.FRAME_AREA_MAX_PX2)] | None = Field(
         None, description="boxes smaller than this (pixels^2) are dropped"
     )
     fuse_score: bool | None = Field(None, description="multiply IoU by the detection score")
     nsa_kalman: bool | None = Field(None, description="confidence-scaled Kalman measurement noise")
-    std_weight_position: NonNegative | None = Field(None, description="Kalman position noise per frame")
-    std_weight_velocity: NonNegative | None = Field(None, description="Kalman velocity noise per frame")
+    std_weight_position: KalmanWeight | None = Field(None, description="Kalman position noise per frame")
+    std_weight_velocity: KalmanWeight | None = Field(None, description="Kalman velocity noise per frame")
     output_box: Literal["detection", "kalman"] | None = Field(None, description="box a matched track reports")
     duplicate_iou_thresh: Annotated[float, Field(gt=0.0, le=1.0)] | None = Field(
         None, description="tracked/lost pairs above this IoU are duplicates"
     )
     appearance_weight: Fraction | None = Field(None, description="weight of the appearance cost (0: off)")
-    appearance_thresh: NonNegative | None = Field(
+    appearance_thresh: Annotated[float, Field(ge=0.0, le=2.0)] | None = Field(
         None, description="cosine distance above: no appearance help"
     )
-    proximity_thresh: NonNegative | None = Field(None, description="IoU cost above: no appearance help")
+    proximity_thresh: Annotated[float, Field(ge=0.0, le=2.0)] | None = Field(
+        None, description="IoU cost above: no appearance help"
+    )
     ema_alpha: Fraction | None = Field(None, description="EMA weight of a track's old embedding")
     appearance_veto_thresh: Fraction | None = Field(
         None, description="cosine distance / 2 above: a track and a detection never match (1: off)"
@@ -154,8 +218,12 @@ class ReidSettings(_Strict):
     top_k: int = Field(5, ge=1, le=400, description="topk_margin: pairwise similarities averaged")
     min_similarity: float = Field(0.78, ge=-1.0, le=1.0, description="topk_margin: minimum top-k mean")
     margin: float = Field(0.05, ge=0.0, le=2.0, description="topk_margin: lead over the second-best exit")
-    min_travel_s: float = Field(0.0, ge=0.0, description="an exit younger than this cannot match")
-    max_travel_s: float | None = Field(None, gt=0.0, description="an exit older than this cannot match")
+    min_travel_s: float = Field(
+        0.0, ge=0.0, le=b.MAX_DURATION_S, description="an exit younger than this cannot match"
+    )
+    max_travel_s: float | None = Field(
+        None, gt=0.0, le=b.MAX_DURATION_S, description="an exit older than this cannot match"
+    )
     max_position_offset_norm: float | None = Field(
         None, gt=0.0, le=1.0, description="largest gap between the crossing points along the two lines"
     )
@@ -210,7 +278,9 @@ class Line(_Strict):
     exit_direction: Literal["left_to_right", "right_to_left"] = Field(
         "left_to_right", description="for a handoff line: the direction that leaves this camera's view"
     )
-    associations: tuple[LineRef, ...] = Field((), description="lines of other cameras this one leads to")
+    associations: tuple[LineRef, ...] = Field(
+        (), max_length=b.MAX_ASSOCIATIONS, description="lines of other cameras this one leads to"
+    )
 
     @model_validator(mode="after")
     def _not_a_point(self) -> Self:
@@ -228,8 +298,12 @@ class Zone(_Strict):
     polygon: PolygonNorm
     anchor: Literal["foot", "center"] = Field("foot", description="box point tested for membership")
     min_frames_inside: int = Field(3, ge=1, le=1000, description="hysteresis before entering/leaving counts")
-    capacity: int | None = Field(None, ge=1, description="crowding when more people than this")
-    density_limit_ppm2: float | None = Field(None, gt=0.0, description="crowding above people per m^2")
+    capacity: int | None = Field(
+        None, ge=1, le=b.MAX_ZONE_CAPACITY, description="crowding when more people than this"
+    )
+    density_limit_ppm2: float | None = Field(
+        None, gt=0.0, le=b.MAX_DENSITY_PPM2, description="crowding above people per m^2"
+    )
 
 
 class RemoveArea(_Strict):
@@ -248,7 +322,11 @@ class HomographyCalibration(_Strict):
     """Image to campus map by a homography fitted (RANSAC) from at least 4 clicked point pairs."""
 
     method: Literal["homography"] = "homography"
-    pairs: list[PointPair] = Field(min_length=4, max_length=200)
+    pairs: list[PointPair] = Field(min_length=4, max_length=b.MAX_CALIBRATION_PAIRS)
+
+
+SeedScale = Annotated[float, Field(ge=-b.SEED_SCALE_MAX_ABS, le=b.SEED_SCALE_MAX_ABS)]
+SeedOffset = Annotated[float, Field(ge=-b.SEED_OFFSET_MAX_ABS, le=b.SEED_OFFSET_MAX_ABS)]
 
 
 class SeedCalibration(_Strict):
@@ -259,10 +337,10 @@ class SeedCalibration(_Strict):
     """
 
     method: Literal["seed"] = "seed"
-    scale: tuple[float, float] = (1785.6, 1004.4)
-    angle_deg: float = -21.76
-    offset: tuple[float, float] = (64278.0, 32242.0)
-    metres_per_map_px: float = Field(1.0, gt=0.0)
+    scale: tuple[SeedScale, SeedScale] = (1785.6, 1004.4)
+    angle_deg: float = Field(-21.76, ge=-b.SEED_ANGLE_MAX_ABS_DEG, le=b.SEED_ANGLE_MAX_ABS_DEG)
+    offset: tuple[SeedOffset, SeedOffset] = (64278.0, 32242.0)
+    metres_per_map_px: float = Field(1.0, gt=0.0, le=b.SEED_METRES_PER_PX_MAX)
 
 
 MapCalibration = Annotated[HomographyCalibration | SeedCalibration, Field(discriminator="method")]
@@ -274,22 +352,56 @@ class CameraConfig(_Strict):
     camera_id: CameraId
     name: Name = Field(description="human name (seed: camera_name)")
     area: Name = Field("campus", description="campus area the camera covers (seed: camera_zone)")
-    revision: int = Field(0, ge=0, description="bumped by the config service on every change")
+    revision: int = Field(
+        0, ge=0, le=b.REVISION_MAX, description="bumped by the config service on every change"
+    )
     updated_at: AwareDatetime | None = Field(
         None, description="last change (seed: timestamp_config_creation)"
     )
-    source: str = Field("", max_length=2000, description="video source: file, rtsp:// URL or device index")
-    broker_host: str | None = Field(None, description="the edge box's MQTT broker (seed: ip), for inventory")
-    frame_size_px: tuple[int, int] = Field((1280, 720), description="width, height (seed: cam_coordinates)")
+    source: str = Field(
+        "",
+        max_length=b.SOURCE_MAX_CHARS,
+        description="video source: an rtsp/rtsps/http/https URL without credentials, a device index, or a "
+        "file under the box's media folder (relative path); empty: the box's own setting "
+        "(campus_shared.sources)",
+    )
+    source_secret: str | None = Field(
+        None,
+        pattern=ID_PATTERN,
+        description="name of the secret on the edge box holding the stream's user:password (never the "
+        "credentials themselves); only with a URL source",
+    )
+    broker_host: str | None = Field(
+        None, max_length=b.TEXT_MAX_CHARS, description="the edge box's MQTT broker (seed: ip), for inventory"
+    )
+    frame_size_px: tuple[FrameSide, FrameSide] = Field(
+        (1280, 720), description="width, height, 16 to 8192 pixels each (seed: cam_coordinates)"
+    )
     snapshot_allowed: bool = Field(False, description="an admin may request a privacy-blurred snapshot")
     detector: DetectorSettings = DetectorSettings()
     tracker: TrackerSettings = TrackerSettings()
     reid: ReidSettings = ReidSettings()
     scene: SceneSettings = SceneSettings()
-    zones: tuple[Zone, ...] = Field((), max_length=100)
-    lines: tuple[Line, ...] = Field((), max_length=100)
-    remove_areas: tuple[RemoveArea, ...] = Field((), max_length=100)
+    zones: tuple[Zone, ...] = Field((), max_length=b.MAX_ZONES)
+    lines: tuple[Line, ...] = Field((), max_length=b.MAX_LINES)
+    remove_areas: tuple[RemoveArea, ...] = Field((), max_length=b.MAX_REMOVE_AREAS)
     map_calibration: MapCalibration | None = None
+
+    @field_validator("source")
+    @classmethod
+    def _allowed_source(cls, value: str) -> str:
+        problem = source_problem(value)
+        if problem is not None:
+            raise ValueError(problem)
+        return value
+
+    @field_validator("source_secret")
+    @classmethod
+    def _secret_for_a_stream(cls, value: str | None, info: ValidationInfo) -> str | None:
+        source = info.data.get("source")
+        if value is not None and isinstance(source, str) and source_kind(source) != "url":
+            raise ValueError("a source secret goes with a stream URL (rtsp, rtsps, http, https) only")
+        return value
 
     @model_validator(mode="after")
     def _unique_names(self) -> Self:

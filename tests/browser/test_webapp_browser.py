@@ -104,7 +104,7 @@ def _camera(camera_id: str, clip: Path, offset_m: float, zones: list[dict[str, A
         "camera_id": camera_id,
         "name": f"Browser test {camera_id}",
         "area": "test plaza",
-        "source": str(clip),
+        "source": f"{clip.parent.name}/{clip.name}",  # under the media folder; the box's setting opens it
         "frame_size_px": [768, 576],
         "snapshot_allowed": True,
         "lines": [{"name": "gate", "start": [0.5, 0.1], "end": [0.5, 0.9]}],

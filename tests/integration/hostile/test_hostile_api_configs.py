@@ -15,6 +15,7 @@ Mosquitto, Redis and OIDC provider), as an admin:
 from __future__ import annotations
 
 import copy
+import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -76,7 +77,10 @@ def _head(api: ApiProcess) -> int:
 
 def _assert_refused(api: ApiProcess, document: dict[str, Any], field: str) -> None:
     before = _head(api)
-    r = api.http.put(f"/api/v1/cameras/{CAM}/config", json=document)
+    # json.dumps writes NaN and Infinity as bare tokens (as an attacker's client would; httpx refuses to)
+    body = json.dumps(document).encode()
+    headers = {"Content-Type": "application/json"}
+    r = api.http.put(f"/api/v1/cameras/{CAM}/config", content=body, headers=headers)
     assert r.status_code == 422, f"{field}: answered {r.status_code}: {r.text[:500]}"
     paths = [e["path"] for e in r.json().get("errors", [])]
     assert any(p == field or p.startswith(field + ".") for p in paths), (field, r.json())

@@ -120,7 +120,9 @@ def camera_configs(source: Path, gt: Path | None) -> list[CameraConfig]:
                 camera_id=cam,
                 name=f"PETS09 {cam} view",
                 area=AREA,
-                source=str(source),
+                # a config names a file under the box's media folder; the demo's detectors are given the
+                # clip itself in their settings (CAMPUS_DETECTOR_SOURCE), which take precedence
+                source=source.name,
                 frame_size_px=(cols[1] - cols[0], PETS09_SIZE_PX[1]),
                 snapshot_allowed=True,
                 detector=DetectorSettings(

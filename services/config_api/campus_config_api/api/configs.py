@@ -6,6 +6,7 @@ Two routers: ``device_router`` (read and replace the config; devices may read th
 
 from typing import Annotated
 
+from campus_shared.bounds import REVISION_MAX
 from campus_shared.config import ID_PATTERN, CameraConfig
 from fastapi import APIRouter, Depends, Query, Response, status
 
@@ -49,7 +50,7 @@ async def list_revisions(
     ctx: Ctx,
     camera_id: CameraIdPath,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    before: Annotated[int | None, Query(ge=1)] = None,
+    before: Annotated[int | None, Query(ge=1, le=REVISION_MAX)] = None,
 ) -> list[RevisionOut]:
     infos = await ctx.deps.store.history(camera_id, limit=limit, before=before)
     return [RevisionOut(**fields_of(i)) for i in infos]
@@ -64,8 +65,10 @@ async def get_revision(ctx: Ctx, camera_id: CameraIdPath, revision: RevisionPath
 async def diff_revisions(
     ctx: Ctx,
     camera_id: CameraIdPath,
-    from_revision: Annotated[int, Query(alias="from", ge=1)],
-    to_revision: Annotated[int | None, Query(alias="to", ge=1, description="default: the head")] = None,
+    from_revision: Annotated[int, Query(alias="from", ge=1, le=REVISION_MAX)],
+    to_revision: Annotated[
+        int | None, Query(alias="to", ge=1, le=REVISION_MAX, description="default: the head")
+    ] = None,
 ) -> DiffOut:
     """What changed from one revision to another (JSON Pointer paths)."""
     store = ctx.deps.store

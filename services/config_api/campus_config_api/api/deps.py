@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, Protocol
 from zoneinfo import ZoneInfo
 
+from campus_shared.bounds import REVISION_MAX
 from campus_shared.config import ID_PATTERN, CameraConfig
 from campus_shared.errors import CampusError
 from campus_shared.schemas.v1 import CommandName
@@ -36,10 +37,13 @@ MAX_EDIT_ATTEMPTS = 10
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 CameraIdPath = Annotated[str, Path(pattern=ID_PATTERN, description="camera id")]
 NamePath = Annotated[str, Path(min_length=1, max_length=80, description="zone, line or remove area name")]
-RevisionPath = Annotated[int, Path(ge=1, le=2**31 - 1)]
+#: Every integer the API reads is bounded (a value beyond the database's INTEGER is a 422, not a 500).
+RevisionPath = Annotated[int, Path(ge=1, le=REVISION_MAX)]
 BaseRev = Annotated[
     int | None,
-    Query(ge=1, le=2**31 - 1, description="the revision this change is based on; 409 if the camera moved on"),
+    Query(
+        ge=1, le=REVISION_MAX, description="the revision this change is based on; 409 if the camera moved on"
+    ),
 ]
 
 

@@ -4,6 +4,7 @@
 import datetime as dt
 from typing import Any, Literal
 
+from campus_shared.bounds import REVISION_MAX
 from campus_shared.camera_status import CameraStatus
 from campus_shared.config import CameraConfig, LineRef
 from pydantic import BaseModel, ConfigDict, Field
@@ -66,7 +67,9 @@ class AuditOut(_Out):
 
 class RollbackIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    revision: int = Field(ge=1, description="the old revision whose content becomes the new head")
+    revision: int = Field(
+        ge=1, le=REVISION_MAX, description="the old revision whose content becomes the new head"
+    )
     comment: str = Field("", max_length=500)
 
 

@@ -49,6 +49,10 @@ REVISION_MAX = 2**31 - 1
 #: Kalman noise weights (per frame, relative to the box height) and the w/h ratio gate.
 MAX_KALMAN_WEIGHT = 10.0
 MAX_ASPECT_RATIO = 100.0
+#: The tracker core's defaults of the two association scores (``campus_tracker.core.config.TrackerConfig``;
+#: a test keeps them equal): an override of one alone is checked against the other's default.
+TRACKER_DEFAULT_TRACK_HIGH_THRESH = 0.6
+TRACKER_DEFAULT_TRACK_LOW_THRESH = 0.05
 #: Largest device index (``/dev/videoN``) a source may name.
 MAX_DEVICE_INDEX = 63
 

@@ -191,6 +191,16 @@ class TrackerSettings(_Strict):
         None, description="cosine distance / 2 above: a track and a detection never match (1: off)"
     )
 
+    @model_validator(mode="after")
+    def _low_below_high(self) -> Self:
+        high = (
+            b.TRACKER_DEFAULT_TRACK_HIGH_THRESH if self.track_high_thresh is None else self.track_high_thresh
+        )
+        low = b.TRACKER_DEFAULT_TRACK_LOW_THRESH if self.track_low_thresh is None else self.track_low_thresh
+        if low > high:
+            raise ValueError(f"track_low_thresh ({low}) must not exceed track_high_thresh ({high})")
+        return self
+
     def overrides(self) -> dict[str, float | bool | str]:
         """The fields set to a value (the rest take the tracker's defaults)."""
         return {k: v for k, v in self.model_dump().items() if v is not None}

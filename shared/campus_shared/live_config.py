@@ -66,6 +66,15 @@ class ConfigFollower:
         self.cleared = False
         return ConfigDecision("apply", config=config, revision=config.revision)
 
+    def apply_failed(self, previous: CameraConfig | None, config: CameraConfig, reason: str) -> str:
+        """The service could not apply ``config`` (an ``apply`` decision): it keeps running ``previous``,
+        which becomes current again (so the same revision, sent again, is tried again). Returns the error
+        that the service's status reports for the camera."""
+        self.current = previous
+        kept = "none" if previous is None else str(previous.revision)
+        self.error = f"revision {config.revision} not applied: {reason[:500]}; keeping revision {kept}"
+        return self.error
+
     def offer_cleared(self) -> ConfigDecision:
         """The retained config was cleared (empty payload): keep running the last config; no error."""
         if self.cleared:

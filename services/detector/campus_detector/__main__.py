@@ -8,6 +8,7 @@ from campus_shared.assets import AssetError, verify_model
 from campus_shared.errors import CampusError
 from campus_shared.runtime import service_main
 
+from campus_detector.adapters.source_guard import resolve_source
 from campus_detector.app import DetectorService, load_initial_config
 from campus_detector.settings import DetectorServiceSettings
 
@@ -26,8 +27,10 @@ def _check(settings: DetectorServiceSettings) -> list[str]:
             verify_model(settings.models_dir / model)
         except (AssetError, CampusError) as exc:
             problems.append(str(exc))
-    if not (settings.source or config.source):
-        problems.append("no video source: set CAMPUS_DETECTOR_SOURCE or the camera config's source")
+    try:
+        resolve_source(config, settings)  # the source this box would open (none, refused, unresolvable)
+    except CampusError as exc:
+        problems.append(str(exc))
     return problems
 
 

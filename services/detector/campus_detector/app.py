@@ -25,18 +25,18 @@ import numpy as np
 import numpy.typing as npt
 from campus_shared.codec import encode_embeddings
 from campus_shared.config import PERSON_CLASS, CameraConfig
-from campus_shared.errors import CampusError, ConfigError
+from campus_shared.errors import ConfigError
 from campus_shared.live_config import ConfigFollower, subscribe_config
 from campus_shared.runtime import RateMeter, ServiceContext, StatusFields, next_or_stop, utc_now
 from campus_shared.schemas.v1 import CommandMessage, Detection, DetectionsMessage, SnapshotMessage
 
 from campus_detector.adapters.detector import Detector
 from campus_detector.adapters.embedder import Embedder
-from campus_detector.adapters.sources import Frame, open_source
+from campus_detector.adapters.source_guard import SourceSpec, resolve_source
+from campus_detector.adapters.sources import Frame, FrameSource, open_source
 from campus_detector.core.config import DetectorConfig, model_kind_for
 from campus_detector.core.detections import Detections
 from campus_detector.core.embed_budget import EmbedBudget, EmbedBudgetConfig
-from campus_detector.core.errors import DetectorError
 from campus_detector.core.privacy import blur_people
 from campus_detector.core.warp import CameraMotionEstimator
 from campus_detector.settings import DetectorServiceSettings
@@ -55,7 +55,7 @@ def detector_config_for(config: CameraConfig) -> DetectorConfig:
     kind = model_kind_for(d.model)
     return DetectorConfig(
         model_kind=kind,
-        input_hw=(416, 416) if kind == "picodet" else d.input_size_hw,
+        input_hw=d.effective_input_hw,
         score_threshold=d.conf_thres,
         nms_iou=d.iou_thres,
         class_ids=d.classes,
@@ -101,6 +101,7 @@ class DetectionWorker:
         self._lock = threading.Lock()
         self._pending: CameraConfig | None = None
         self.config = config
+        self.spec = resolve_source(config, settings)
         self.detector = self._open_detector(config)
         self.embedder = self._open_embedder(config)
         self.budget = self._budget(config)
@@ -121,6 +122,14 @@ class DetectionWorker:
             inter_op_threads=self.settings.inter_op_threads,
         )
 
+    def _tried_detector(self, config: CameraConfig) -> Detector:
+        """A detector for a new config, run once on a blank frame of the config's size (so a config the
+        model cannot run fails now, while the previous one still runs, not on the next frame)."""
+        detector = self._open_detector(config)
+        w, h = config.frame_size_px
+        detector.detect(np.zeros((h, w, 3), dtype=np.uint8))
+        return detector
+
     def _open_embedder(self, config: CameraConfig) -> Embedder | None:
         d = config.detector
         if d.max_embeddings_per_frame == 0:
@@ -136,11 +145,13 @@ class DetectionWorker:
         )
         return EmbedBudget(cfg, handoff_lines=lines)
 
-    def source_spec(self, config: CameraConfig) -> str:
-        spec = self.settings.source or config.source
-        if not spec:
-            raise ConfigError("no video source: set CAMPUS_DETECTOR_SOURCE or the camera config's source")
-        return spec
+    def _open_source(self, spec: SourceSpec) -> FrameSource:
+        return open_source(
+            spec.target,
+            realtime=self.settings.realtime,
+            fps=self.settings.source_fps,
+            resize_wh=self.settings.resize_wh,
+        )
 
     def request_config(self, config: CameraConfig) -> None:
         """Thread-safe: the worker applies ``config`` before its next frame."""
@@ -151,51 +162,61 @@ class DetectionWorker:
         with self._lock:
             return self._latest
 
-    def _apply_pending(self) -> bool:
-        """Apply a pending config; True when the source must be reopened."""
+    def _apply_pending(self) -> FrameSource | None:
+        """Apply a pending config; returns the new config's source, opened, when the source changed.
+
+        All or nothing: the new source is checked and opened, and a new model loaded and tried, before the
+        config is swapped in; any exception keeps the previous config, model and source running and is
+        reported in the service's status (``error``).
+        """
         with self._lock:
             new, self._pending = self._pending, None
         if new is None:
-            return False
+            return None
         old = self.config
-        if (new.detector, new.remove_areas) != (old.detector, old.remove_areas):
-            try:
-                self.detector = self._open_detector(new)
+        source: FrameSource | None = None
+        try:
+            spec = resolve_source(new, self.settings)
+            detector, embedder = self.detector, self.embedder
+            if (new.detector, new.remove_areas, new.frame_size_px) != (
+                old.detector,
+                old.remove_areas,
+                old.frame_size_px,
+            ):
+                detector = self._tried_detector(new)
                 if (new.detector.embedding_model, new.detector.max_embeddings_per_frame == 0) != (
                     old.detector.embedding_model,
                     old.detector.max_embeddings_per_frame == 0,
                 ):
-                    self.embedder = self._open_embedder(new)
-            except (CampusError, DetectorError, OSError) as exc:
-                self.error = f"revision {new.revision}: {exc}; keeping the previous model"
-                log.error("%s", self.error)  # noqa: TRY400 - the reason is in the message
-                return False
+                    embedder = self._open_embedder(new)
+            budget = self._budget(new)
+            if spec != self.spec:
+                source = self._open_source(spec)
+        except Exception as exc:  # any failure keeps the last good config: never a crash
+            reason = f"{type(exc).__name__}: {exc}"
+            self.error = f"revision {new.revision} not applied: {reason}; keeping revision {old.revision}"
+            log.error("%s", self.error)  # noqa: TRY400 - the reason is in the message
+            return None
         self.error = None
-        self.config = new
-        self.budget = self._budget(new)
-        return self.source_spec(new) != self.source_spec(old)
+        self.config, self.spec = new, spec
+        self.detector, self.embedder, self.budget = detector, embedder, budget
+        return source
 
     def run(self, emit: Callable[[FrameResult], None], stop: threading.Event) -> None:
         """Capture and detect until ``stop`` is set, a file source ends or ``max_frames`` are done."""
         limit = self.settings.max_frames
-        while not stop.is_set():
-            spec = self.source_spec(self.config)
-            source = open_source(
-                spec,
-                realtime=self.settings.realtime,
-                fps=self.settings.source_fps,
-                resize_wh=self.settings.resize_wh,
-            )
-            self.fps = source.fps
-            motion = CameraMotionEstimator()
-            log.info("reading %s at %.1f fps", spec, source.fps)
-            reopen = False
-            try:
+        source = self._open_source(self.spec)
+        try:
+            while not stop.is_set():
+                self.fps = source.fps
+                motion = CameraMotionEstimator()
+                log.info("reading %s at %.1f fps", self.spec.shown, source.fps)
+                reopened: FrameSource | None = None
                 for frame in source:
                     if stop.is_set():
                         return
-                    if self._apply_pending():
-                        reopen = True
+                    reopened = self._apply_pending()
+                    if reopened is not None:
                         break
                     emit(self._process(frame, motion))
                     self.dropped_capture = source.dropped
@@ -203,11 +224,13 @@ class DetectionWorker:
                     if limit is not None and self.frames_done >= limit:
                         log.info("stopping after %d frames (max_frames)", limit)
                         return
-            finally:
+                if reopened is None:
+                    log.info("source %s ended", self.spec.shown)
+                    return
                 source.close()
-            if not reopen:
-                log.info("source %s ended", spec)
-                return
+                source = reopened
+        finally:
+            source.close()
 
     def _process(self, frame: Frame, motion: CameraMotionEstimator) -> FrameResult:
         image = frame.image

@@ -20,7 +20,24 @@ class DetectorServiceSettings(ServiceSettings):
     camera_id: str = Field(
         "cam1", pattern=r"^[a-z0-9][a-z0-9_-]{0,62}$", description="the camera this box serves"
     )
-    source: str | None = Field(None, description="video source; overrides the camera config's source")
+    source: str | None = Field(
+        None, description="video source; overrides the camera config's source (the operator's, not checked)"
+    )
+    media_dir: Path | None = Field(
+        None,
+        description="folder of the video files a camera config may name (relative paths inside it); "
+        "None: a config cannot name a file",
+    )
+    source_secrets_dir: Path | None = Field(
+        None,
+        description="folder of stream credentials, one file per secret name holding user:password, for a "
+        "config's source_secret",
+    )
+    allow_local_sources: bool = Field(
+        False,
+        description="let a config's stream URL lead to loopback, link-local or the box's own addresses "
+        "(tests, demos on one machine); off in production (SSRF)",
+    )
     models_dir: Path = Field(default_factory=default_models_dir, description="folder of the ONNX models")
     config_file: Path | None = Field(
         None, description="CameraConfig JSON used until the config service sends one"

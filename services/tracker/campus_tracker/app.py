@@ -100,7 +100,14 @@ class TrackerService:
         while (delivery := await next_or_stop(sub, ctx.stopping)) is not None:
             decision = cam.follower.offer(delivery.message)
             if decision.action == "apply" and decision.config is not None:
-                cam.tracker.reconfigure(decision.config)
+                previous = cam.tracker.config
+                try:
+                    cam.tracker.reconfigure(decision.config)
+                except Exception as exc:  # any failure keeps the last good config: never a crash
+                    reason = f"{type(exc).__name__}: {exc}"
+                    error = cam.follower.apply_failed(previous, decision.config, reason)
+                    log.error("%s: %s", cam_id, error)  # noqa: TRY400 - the reason is in the message
+                    continue
                 log.info("%s: applied config revision %d", cam_id, decision.config.revision)
             elif decision.action == "reject":
                 log.warning("%s: %s", cam_id, decision.error)

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import datetime as dt
 
+import pytest
 from campus_shared.config import CameraConfig
 from campus_shared.schemas.v1 import Detection, DetectionsMessage, EventMessage, OccupancyMessage
 from campus_tracker.core.camera import CameraTracker
+from campus_tracker.core.scene.errors import SceneError
 
 T0 = dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
 SIZE = (800, 600)
@@ -87,3 +89,27 @@ def test_old_frames_are_refused_and_config_change_keeps_tracks() -> None:
     assert step is not None
     assert [t.track_id for t in step.tracks] == [1], "same tracker settings: the track keeps its id"
     assert step.tracks[0].zones == ()
+
+
+def test_a_config_that_cannot_be_built_keeps_the_running_one() -> None:
+    """A homography through four points on one line is a valid document but fixes no map: reconfigure
+    raises and nothing of the camera changes (tracks, zones, revision)."""
+    cam = CameraTracker("cam1", CONFIG, "tracker/test")
+    for i in range(10):
+        assert cam.process(frame(i, [walker(i)])) is not None
+    collinear = [{"image": [0.1 * k, 0.1 * k], "map_m": [float(k), float(k)]} for k in range(1, 5)]
+    bad = CameraConfig.model_validate(
+        {
+            **CONFIG.model_dump(mode="json"),
+            "revision": 2,
+            "zones": [],
+            "tracker": {"track_buffer_s": 9.0},
+            "map_calibration": {"method": "homography", "pairs": collinear},
+        }
+    )
+    with pytest.raises(SceneError, match="map_calibration"):  # the service catches it and reports it
+        cam.reconfigure(bad)
+    assert cam.config is CONFIG
+    step = cam.process(frame(10, [walker(10)]))
+    assert step is not None
+    assert [t.track_id for t in step.tracks] == [1], "the running tracks survive"

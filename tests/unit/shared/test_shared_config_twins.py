@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
+from campus_shared import bounds
 from campus_shared.config import CameraConfig, TrackerSettings
 from campus_tracker.core.camera import tracker_config_from
 from campus_tracker.core.config import TrackerConfig
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def test_tracker_settings_are_the_core_fields() -> None:
@@ -23,3 +28,38 @@ def test_unset_fields_take_the_core_defaults_and_set_ones_override() -> None:
 def test_an_override_the_core_refuses_is_caught_by_the_shared_model() -> None:
     with pytest.raises(ValueError, match="track_high_thresh"):
         CameraConfig(camera_id="c", name="n", tracker={"track_high_thresh": 1.5})
+
+
+def test_the_bounds_tables_tracker_defaults_are_the_cores() -> None:
+    core = TrackerConfig()
+    assert core.track_high_thresh == bounds.TRACKER_DEFAULT_TRACK_HIGH_THRESH
+    assert core.track_low_thresh == bounds.TRACKER_DEFAULT_TRACK_LOW_THRESH
+
+
+_UNIT = st.floats(0.0, 1.0)
+_SETTINGS = st.fixed_dictionaries(
+    {},
+    optional={
+        "track_high_thresh": _UNIT,
+        "track_low_thresh": _UNIT,
+        "new_track_thresh": _UNIT,
+        "match_thresh": st.floats(0.01, 1.0),
+        "track_buffer_s": st.floats(0.0, 600.0),
+        "aspect_ratio_thresh": st.floats(0.01, bounds.MAX_ASPECT_RATIO),
+        "min_box_area": st.floats(0.0, bounds.FRAME_AREA_MAX_PX2),
+        "std_weight_position": st.floats(0.0, bounds.MAX_KALMAN_WEIGHT),
+        "appearance_weight": _UNIT,
+        "appearance_thresh": st.floats(0.0, 2.0),
+        "output_box": st.sampled_from(["detection", "kalman"]),
+    },
+)
+
+
+@given(_SETTINGS)
+@settings(max_examples=200, deadline=None)
+def test_every_tracker_section_the_shared_model_accepts_builds_a_core_config(values: dict[str, Any]) -> None:
+    try:
+        section = TrackerSettings.model_validate(values)
+    except ValueError:
+        return  # refused with its field: the API answers 422
+    tracker_config_from(section)  # raises if the core refused what the shared model accepted

@@ -111,28 +111,55 @@ class CameraTracker:
         self._alive: set[int] = set()
         self._embedding_model: tuple[str, int] | None = None
 
+    def _new_trackers(self, config: CameraConfig) -> tuple[ByteTracker, ByteTracker]:
+        cfg = tracker_config_from(config.tracker)
+        return (
+            ByteTracker(cfg, self.frame_rate_hz, ids=self._ids),
+            ByteTracker(cfg, self.frame_rate_hz, ids=self._ids),
+        )
+
+    @staticmethod
+    def _new_handoffs(config: CameraConfig) -> tuple[AppearanceBank, HandoffPlanner]:
+        return AppearanceBank(AppearanceConfig(samples_k=config.reid.samples_k)), HandoffPlanner.from_config(
+            config
+        )
+
+    def _new_scene(self, config: CameraConfig, size: tuple[int, int]) -> SceneEngine:
+        sc = config.scene
+        params = SceneParams(
+            carry_min_overlap=sc.carry_min_overlap,
+            unattended_after_s=sc.unattended_after_s,
+            speed_time_constant_s=sc.speed_time_constant_s,
+            stitch_s=sc.stitch_s,
+            stitch_dist_norm=sc.stitch_dist_norm,
+        )
+        return SceneEngine(config, size, self.frame_rate_hz, params)
+
     def _build_trackers(self) -> None:
-        cfg = tracker_config_from(self.config.tracker)
-        self._people = ByteTracker(cfg, self.frame_rate_hz, ids=self._ids)
-        self._objects = ByteTracker(cfg, self.frame_rate_hz, ids=self._ids)
+        self._people, self._objects = self._new_trackers(self.config)
         self._scene: SceneEngine | None = None  # rebuilt on the next frame (it needs the frame size)
 
     def _build_handoffs(self) -> None:
-        self._appearance = AppearanceBank(AppearanceConfig(samples_k=self.config.reid.samples_k))
-        self._planner = HandoffPlanner.from_config(self.config)
+        self._appearance, self._planner = self._new_handoffs(self.config)
 
     def reconfigure(self, config: CameraConfig) -> None:
         """Apply a new config: the trackers restart only when their settings changed; the scene rules
-        (zones, lines, calibration) and handoff lines restart with the new geometry."""
+        (zones, lines, calibration) and handoff lines restart with the new geometry.
+
+        All or nothing: every part is built from ``config`` first (the scene for the current frame size, or
+        the config's ``frame_size_px`` before the first frame), and only then swapped in, so a config that
+        cannot be built raises here and the camera keeps running the previous one unchanged.
+        """
         rebuild = config.tracker != self.config.tracker
         reid_changed = (config.reid, config.lines) != (self.config.reid, self.config.lines)
+        trackers = self._new_trackers(config) if rebuild else (self._people, self._objects)
+        handoffs = self._new_handoffs(config) if reid_changed else (self._appearance, self._planner)
+        size = self._scene.frame_size_px if self._scene is not None else config.frame_size_px
+        scene = self._new_scene(config, size)
         self.config = config
-        if rebuild:
-            self._build_trackers()
-        else:
-            self._scene = None
-        if reid_changed:
-            self._build_handoffs()
+        self._people, self._objects = trackers
+        self._appearance, self._planner = handoffs
+        self._scene = scene
 
     def _set_frame_rate(self, fps: float | None) -> None:
         if fps is not None and abs(fps - self.frame_rate_hz) > 1e-6:
@@ -141,15 +168,7 @@ class CameraTracker:
 
     def _scene_for(self, size: tuple[int, int]) -> SceneEngine:
         if self._scene is None or self._scene.frame_size_px != size:
-            sc = self.config.scene
-            params = SceneParams(
-                carry_min_overlap=sc.carry_min_overlap,
-                unattended_after_s=sc.unattended_after_s,
-                speed_time_constant_s=sc.speed_time_constant_s,
-                stitch_s=sc.stitch_s,
-                stitch_dist_norm=sc.stitch_dist_norm,
-            )
-            self._scene = SceneEngine(self.config, size, self.frame_rate_hz, params)
+            self._scene = self._new_scene(self.config, size)
         return self._scene
 
     def _envelope(self, at: dt.datetime) -> dict[str, object]:

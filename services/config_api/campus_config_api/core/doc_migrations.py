@@ -1,0 +1,146 @@
+"""Migrations of stored config documents: pure, per-step functions over one JSON document, in one place.
+
+The store keeps every revision's full document (``config_revisions.document``) and every change's JSON diff
+(``audit_log.diff``), and reads them back through ``CameraConfig``; when ``CameraConfig`` tightens, stored
+documents must be brought in line or they can no longer be read. Each step here is a pure function
+(document in, document out; no I/O, no clock); ``migrate_document`` applies them all in order, and
+``migrate_diff`` does the same to the values an audit row holds. The Alembic revision ``0002``
+(``migrations/versions/v0002_document_steps.py``) applies them to every stored row, once.
+
+Adding a step: append it to ``DOCUMENT_STEPS`` (and, if its values also appear in audit diffs, handle them
+in ``migrate_value``) with a unit test. Steps added before a release run in the same revision; after a
+release, a new Alembic revision applies only the new steps (``migrate_document(doc, steps=...)``).
+
+Steps:
+
+1. ``redact_source_credentials`` (issue 14): a ``user:password@`` in ``source`` is removed; credentials live
+   on the edge box, and the document names the secret instead (``source_secret``: ``<camera>_source``, the
+   name the operator gives the box's secret file).
+2. ``clear_refused_source`` (issue 14): a source outside the allow-list (``file:``, ffmpeg protocols,
+   absolute paths, the box's loopback) becomes ``""``, so the box's own source setting applies.
+3. ``reset_out_of_bounds_fields`` (issue 14): any other field outside the bounds (``campus_shared.bounds``)
+   is removed and so takes its default; a document that still does not validate is left as it is.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from campus_shared.config import CameraConfig
+from campus_shared.sources import source_kind, source_problem
+from pydantic import ValidationError
+
+Document = dict[str, Any]
+DocumentStep = Callable[[Document], Document]
+
+#: ``scheme://user[:password]@`` at the start of a string.
+_USERINFO_RE = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*://)([^/@?#]*)@")
+#: Rounds of ``reset_out_of_bounds_fields`` (each removes the fields of one validation).
+MAX_RESET_ROUNDS = 20
+#: Discriminator tags pydantic puts in error locations of the map calibration union.
+_UNION_TAGS = frozenset({"seed", "homography"})
+
+
+def strip_userinfo(value: str) -> str:
+    """``value`` without the ``user:password@`` of a URL (unchanged when it has none)."""
+    return _USERINFO_RE.sub(r"\1", value, count=1)
+
+
+def redact_source_credentials(document: Document) -> Document:
+    """Step 1: no credentials in ``source``; the document names the box's secret instead."""
+    source = document.get("source")
+    if not isinstance(source, str) or strip_userinfo(source) == source:
+        return document
+    out = dict(document)
+    out["source"] = strip_userinfo(source)
+    if not out.get("source_secret") and source_kind(out["source"]) == "url":
+        out["source_secret"] = f"{document.get('camera_id', 'camera')}_source"[:63]
+    return out
+
+
+def clear_refused_source(document: Document) -> Document:
+    """Step 2: a source outside the allow-list becomes empty (the box's own setting names its source)."""
+    source = document.get("source")
+    if not isinstance(source, str) or source_problem(source.strip()) is None:
+        return document
+    out = dict(document)
+    out["source"] = ""
+    out.pop("source_secret", None)
+    return out
+
+
+def _delete_at(document: Document, loc: Sequence[int | str]) -> bool:
+    """Remove the deepest mapping key along ``loc`` (a list item's field, or the list itself); False when
+    ``loc`` cannot be followed (already removed by another error, or a required field that is missing)."""
+    path = [p for p in loc if p not in _UNION_TAGS]
+    node: Any = document
+    target: tuple[dict[str, Any], str] | None = None
+    for part in path:
+        if isinstance(node, dict) and isinstance(part, str) and part in node:
+            target = (node, part)
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+        else:
+            return False
+    if target is None or target[1] in ("camera_id", "name"):
+        return False
+    del target[0][target[1]]
+    return True
+
+
+def reset_out_of_bounds_fields(document: Document) -> Document:
+    """Step 3: the fields ``CameraConfig`` refuses take their defaults (removed from the document)."""
+    out = copy.deepcopy(document)
+    for _ in range(MAX_RESET_ROUNDS):
+        try:
+            CameraConfig.model_validate(out)
+        except ValidationError as exc:
+            removed = [_delete_at(out, tuple(e["loc"])) for e in exc.errors()]
+            if not any(removed):
+                return document  # nothing left to reset: keep the stored document as it was
+            continue
+        return out
+    return document
+
+
+DOCUMENT_STEPS: tuple[DocumentStep, ...] = (
+    redact_source_credentials,
+    clear_refused_source,
+    reset_out_of_bounds_fields,
+)
+
+
+def migrate_document(document: Document, steps: Sequence[DocumentStep] = DOCUMENT_STEPS) -> Document:
+    """``document`` after every step, in order (the input is not changed)."""
+    out = copy.deepcopy(document)
+    for step in steps:
+        out = step(out)
+    return out
+
+
+def migrate_value(value: Any) -> Any:
+    """A value as an audit diff holds it (a whole document, a part of one, or a scalar) with every string's
+    URL credentials removed."""
+    if isinstance(value, str):
+        return strip_userinfo(value)
+    if isinstance(value, list):
+        return [migrate_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: migrate_value(v) for k, v in value.items()}
+    return value
+
+
+def migrate_diff(diff: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """An audit row's diff (``{op, path, old, new}`` changes) with the old and new values migrated."""
+    out = []
+    for change in diff:
+        moved = dict(change)
+        for key in ("old", "new"):
+            if key in moved:
+                moved[key] = migrate_value(moved[key])
+        out.append(moved)
+    return out

@@ -1,0 +1,80 @@
+"""The per-step migrations of stored config documents (campus_config_api.core.doc_migrations), pure."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from campus_config_api.core.doc_migrations import (
+    clear_refused_source,
+    migrate_diff,
+    migrate_document,
+    redact_source_credentials,
+    reset_out_of_bounds_fields,
+)
+from campus_shared.config import CameraConfig
+
+
+def _doc(**fields: Any) -> dict[str, Any]:
+    return {**CameraConfig(camera_id="cam1", name="Gate", revision=3).model_dump(mode="json"), **fields}
+
+
+def test_credentials_leave_the_source_and_the_secret_is_named() -> None:
+    doc = _doc(source="rtsp://admin:hunter2@10.0.0.5:554/stream1")
+    out = redact_source_credentials(doc)
+    assert out["source"] == "rtsp://10.0.0.5:554/stream1"
+    assert out["source_secret"] == "cam1_source"
+    assert doc["source"].startswith("rtsp://admin:hunter2@"), "the input is not changed"
+    assert redact_source_credentials(_doc(source="rtsp://10.0.0.5/s")) == _doc(source="rtsp://10.0.0.5/s")
+    kept = redact_source_credentials(_doc(source="rtsp://u:p@10.0.0.5/s", source_secret="gate_cam"))
+    assert kept["source_secret"] == "gate_cam"
+
+
+def test_a_refused_source_is_cleared() -> None:
+    for source in ("file:///etc/passwd", "/data/clip.avi", "concat:a|b", "http://127.0.0.1:8080/"):
+        assert clear_refused_source(_doc(source=source))["source"] == ""
+    assert clear_refused_source(_doc(source="pets09/vtest.avi"))["source"] == "pets09/vtest.avi"
+
+
+def test_out_of_bounds_fields_take_their_defaults_and_the_rest_stays() -> None:
+    doc = _doc(frame_size_px=[10**12, 720], area="North")
+    doc["detector"] = {**doc["detector"], "classes": [10**40], "conf_thres": 0.3, "input_size_hw": [32, 32]}
+    doc["zones"] = [{"name": "z", "polygon": [[0.1, 0.1], [0.5, 0.1], [0.5, 0.6]], "capacity": 2**63}]
+    doc["map_calibration"] = {"method": "seed", "angle_deg": None, "offset": [1e300, 0.0]}
+    out = reset_out_of_bounds_fields(doc)
+    config = CameraConfig.model_validate(out)
+    default = CameraConfig(camera_id="cam1", name="Gate")
+    assert config.frame_size_px == default.frame_size_px
+    assert config.detector.classes == default.detector.classes
+    assert config.detector.input_size_hw == default.detector.input_size_hw
+    assert config.detector.conf_thres == 0.3
+    assert config.zones[0].capacity is None
+    assert config.zones[0].name == "z"
+    assert config.area == "North"
+    assert config.map_calibration is not None
+    assert config.map_calibration.method == "seed"
+
+
+def test_a_document_that_cannot_be_mended_is_left_as_it_was() -> None:
+    doc = _doc(name="")  # a required field: never reset
+    assert reset_out_of_bounds_fields(doc) == doc
+
+
+def test_every_step_in_order_and_audit_diffs() -> None:
+    stored = _doc(source="rtsp://admin:hunter2@cam.example.edu/live", broker_host="b" * 1000)
+    out = migrate_document(stored)
+    config = CameraConfig.model_validate(out)
+    assert config.source == "rtsp://cam.example.edu/live"
+    assert config.source_secret == "cam1_source"
+    assert config.broker_host is None
+    assert "hunter2" not in str(out)
+    diff = [
+        {"op": "add", "path": "/source", "new": "rtsp://admin:hunter2@cam.example.edu/live"},
+        {"op": "replace", "path": "/source", "old": "rtsp://a:b@x.example.edu/", "new": "0"},
+        {"op": "remove", "path": "", "old": stored},
+        {"op": "replace", "path": "/name", "old": "a", "new": "b"},
+    ]
+    moved = migrate_diff(diff)
+    assert "hunter2" not in str(moved)
+    assert "a:b@" not in str(moved)
+    assert moved[0]["new"] == "rtsp://cam.example.edu/live"
+    assert moved[3] == diff[3]

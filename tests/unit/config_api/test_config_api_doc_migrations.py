@@ -67,7 +67,7 @@ def test_every_step_in_order_and_audit_diffs() -> None:
     assert config.source_secret == "cam1_source"
     assert config.broker_host is None
     assert "hunter2" not in str(out)
-    diff = [
+    diff: list[dict[str, Any]] = [
         {"op": "add", "path": "/source", "new": "rtsp://admin:hunter2@cam.example.edu/live"},
         {"op": "replace", "path": "/source", "old": "rtsp://a:b@x.example.edu/", "new": "0"},
         {"op": "remove", "path": "", "old": stored},

@@ -80,7 +80,7 @@ class DetectorSettings(_Strict):
         "fixed input (bounds.DETECTOR_MODELS) run at theirs (seed: img_size)",
     )
     conf_thres: float = Field(0.4, ge=0.0, le=1.0, description="minimum detection score (seed: conf_thres)")
-    iou_thres: float = Field(0.45, ge=0.0, le=1.0, description="NMS IoU (seed: iou_thres)")
+    iou_thres: float = Field(0.45, gt=0.0, le=1.0, description="NMS IoU (seed: iou_thres)")
     classes: tuple[ClassId, ...] = Field(
         SEED_CLASSES,
         max_length=b.MAX_CLASS_COUNT,

@@ -28,7 +28,13 @@ from campus_shared.config import PERSON_CLASS, CameraConfig
 from campus_shared.errors import ConfigError
 from campus_shared.live_config import ConfigFollower, subscribe_config
 from campus_shared.runtime import RateMeter, ServiceContext, StatusFields, next_or_stop, utc_now
-from campus_shared.schemas.v1 import CommandMessage, Detection, DetectionsMessage, SnapshotMessage
+from campus_shared.schemas.v1 import (
+    MAX_OBJECTS_PER_FRAME,
+    CommandMessage,
+    Detection,
+    DetectionsMessage,
+    SnapshotMessage,
+)
 
 from campus_detector.adapters.detector import Detector
 from campus_detector.adapters.embedder import Embedder
@@ -45,6 +51,8 @@ log = logging.getLogger(__name__)
 
 #: Results waiting to be published; the oldest is dropped (and counted) when the broker is slower.
 RESULT_QUEUE_FRAMES = 8
+#: The blank frame a new config's model is tried on (height, width, channels).
+TRIAL_FRAME_HWC = (240, 320, 3)
 #: JPEG quality of snapshots.
 SNAPSHOT_JPEG_QUALITY = 80
 
@@ -110,6 +118,8 @@ class DetectionWorker:
         self.fps = 0.0
         self._latest: tuple[npt.NDArray[np.uint8], Detections] | None = None
         self.frames_done = 0
+        #: Frames with more detections than a message holds (``MAX_OBJECTS_PER_FRAME``), cut to the strongest.
+        self.truncated_frames = 0
 
     def model_path(self, config: CameraConfig) -> Path:
         return self.settings.models_dir / config.detector.model
@@ -123,11 +133,11 @@ class DetectionWorker:
         )
 
     def _tried_detector(self, config: CameraConfig) -> Detector:
-        """A detector for a new config, run once on a blank frame of the config's size (so a config the
-        model cannot run fails now, while the previous one still runs, not on the next frame)."""
+        """A detector for a new config, run once on a small blank frame (letterboxed to the config's
+        network input), so a config the model cannot run fails now, while the previous one still runs,
+        not on the next frame."""
         detector = self._open_detector(config)
-        w, h = config.frame_size_px
-        detector.detect(np.zeros((h, w, 3), dtype=np.uint8))
+        detector.detect(np.zeros(TRIAL_FRAME_HWC, dtype=np.uint8))
         return detector
 
     def _open_embedder(self, config: CameraConfig) -> Embedder | None:
@@ -178,17 +188,15 @@ class DetectionWorker:
         try:
             spec = resolve_source(new, self.settings)
             detector, embedder = self.detector, self.embedder
-            if (new.detector, new.remove_areas, new.frame_size_px) != (
-                old.detector,
-                old.remove_areas,
-                old.frame_size_px,
-            ):
+            if (new.detector, new.remove_areas) != (old.detector, old.remove_areas):
                 detector = self._tried_detector(new)
                 if (new.detector.embedding_model, new.detector.max_embeddings_per_frame == 0) != (
                     old.detector.embedding_model,
                     old.detector.max_embeddings_per_frame == 0,
                 ):
                     embedder = self._open_embedder(new)
+                    if embedder is not None:  # tried on one crop of the blank frame, like the model
+                        embedder.embed(np.zeros(TRIAL_FRAME_HWC, dtype=np.uint8), [[0.0, 0.0, 64.0, 128.0]])
             budget = self._budget(new)
             if spec != self.spec:
                 source = self._open_source(spec)
@@ -241,6 +249,9 @@ class DetectionWorker:
         t0 = time.perf_counter()
         dets = self.detector.detect(frame.image)
         inference_ms = (time.perf_counter() - t0) * 1000.0
+        if len(dets) > MAX_OBJECTS_PER_FRAME:  # a very low threshold: the message holds the strongest only
+            dets = dets.strongest(MAX_OBJECTS_PER_FRAME)
+            self.truncated_frames += 1
         warp = motion.update(frame.image).matrix if self.config.detector.cmc_method != "none" else None
         with self._lock:
             self._latest = (frame.image, dets) if self.config.snapshot_allowed else None
@@ -348,6 +359,7 @@ class DetectorService:
                 "embed_ms": round(self._embed_ms, 2),
                 "frames_published": float(self._published),
                 "dropped_frames": float(self.worker.dropped_capture + self._dropped_publish),
+                "truncated_frames": float(self.worker.truncated_frames),
             },
         )
 

@@ -90,3 +90,14 @@ def test_finish_detections_maps_clips_and_applies_remove_areas() -> None:
     # Second box suppressed by the first; third clipped to the frame; fourth's foot (10, 190) is removed.
     np.testing.assert_allclose(dets.boxes_xyxy, [[20, 20, 60, 100], [300, 120, 400, 200]])
     assert dets.scores.tolist() == [np.float32(0.9), np.float32(0.7)]
+
+
+def test_strongest_keeps_the_highest_scores_up_to_the_limit() -> None:
+    n = 1500
+    scores = np.linspace(0.01, 0.99, n, dtype=np.float32)[::-1].copy()
+    np.random.default_rng(3).shuffle(scores)
+    dets = Detections(np.zeros((n, 4), np.float32), scores, np.zeros(n, np.int64))
+    kept = dets.strongest(1000)
+    assert len(kept) == 1000
+    assert float(kept.scores.min()) >= float(np.sort(scores)[-1000])
+    assert dets.strongest(2000) is dets

@@ -48,6 +48,12 @@ class Detections:
         """The detections picked by a boolean mask ``(N,)`` or an index array (new arrays)."""
         return Detections(self.boxes_xyxy[keep], self.scores[keep], self.class_ids[keep])
 
+    def strongest(self, limit: int) -> Detections:
+        """At most ``limit`` detections, the highest scores first (all of them, in order, when fewer)."""
+        if len(self) <= limit:
+            return self
+        return self.select(np.argsort(-self.scores, kind="stable")[:limit])
+
     def of_class(self, class_id: int) -> Detections:
         """Only the detections of one class."""
         return self.select(self.class_ids == class_id)

@@ -8,6 +8,8 @@ Mosquitto, fed retained configs as the config API (or anyone who can publish the
 - A config the detector cannot apply (a model the box does not have, a media file that is not there) keeps
   the last good one, reported in status; the class id of 10^40 that killed the detector on main is refused
   on arrival; a good revision after all that is applied.
+- A tracker (``python -m campus_tracker``) given a config whose map calibration cannot be fitted reports it
+  and keeps the config it runs (on main it took the revision and would have failed on the next frame).
 """
 
 from __future__ import annotations
@@ -214,3 +216,52 @@ async def test_configs_a_box_cannot_apply_keep_the_last_good_one(
 
 def _run(bus: MqttBus) -> asyncio.Task[None]:
     return asyncio.create_task(bus.run())
+
+
+async def test_a_tracker_keeps_its_config_when_a_new_one_cannot_be_built(
+    mosquitto: Mosquitto, topic_prefix: str, processes: Processes
+) -> None:
+    """A homography through four points on one line passes the document's checks on the wire (the API's
+    own fit check refuses it, but a config can also come from elsewhere): the tracker reports it and keeps
+    the config it runs; the same revision sent again after a fix is applied."""
+    instance = f"trk-{uuid.uuid4().hex[:6]}"
+    env = service_env(
+        "tracker", port=mosquitto.port, topic_root=topic_prefix, instance=instance, CAMERAS="cam1"
+    )
+    tracker = processes.start("tracker", env, instance)
+    collinear = [{"image": [0.1 * k, 0.1 * k], "map_m": [float(k), float(k)]} for k in range(1, 5)]
+    bus = MqttBus(MqttSettings(port=mosquitto.port, topic_root=topic_prefix))
+    async with observing(mosquitto.port, topic_prefix) as obs:
+        await obs.until(lambda s: s.status("tracker", instance) is not None, START_S, "the tracker runs")
+        runner = _run(bus)
+        try:
+            await bus.wait_connected(START_S)
+            await _publish(bus, topic_prefix, _config("cam1", 1, zones=[], scene={"stitch_s": 1.0}))
+            await obs.until(
+                lambda s: _tracker_state(s, instance) == (1, ""), APPLY_S, f"revision 1\n{processes.logs()}"
+            )
+            bad = _config("cam1", 2, map_calibration={"method": "homography", "pairs": collinear})
+            await _publish(bus, topic_prefix, bad)
+            await obs.until(
+                lambda s: "revision 2 not applied" in _tracker_state(s, instance)[1],
+                APPLY_S,
+                f"the tracker reports the config it cannot build\n{processes.logs()}",
+            )
+            assert _tracker_state(obs.seen, instance)[0] == 1
+            await _publish(bus, topic_prefix, _config("cam1", 2, zones=[]))  # the same revision, fixed
+            await obs.until(
+                lambda s: _tracker_state(s, instance) == (2, ""),
+                APPLY_S,
+                f"the fixed revision\n{processes.logs()}",
+            )
+        finally:
+            await bus.close()
+            runner.cancel()
+    assert tracker.alive, tracker.log_tail()
+
+
+def _tracker_state(seen: Observed, instance: str) -> tuple[int | None, str]:
+    status = seen.status("tracker", instance)
+    if status is None:
+        return None, ""
+    return status.config_revisions.get("cam1"), status.config_errors.get("cam1", "")

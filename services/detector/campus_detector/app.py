@@ -118,6 +118,8 @@ class DetectionWorker:
         self.fps = 0.0
         self._latest: tuple[npt.NDArray[np.uint8], Detections] | None = None
         self.frames_done = 0
+        #: Told (from the worker thread) when a pending config could not be applied: previous, new, reason.
+        self.on_apply_failed: Callable[[CameraConfig, CameraConfig, str], None] | None = None
         #: Frames with more detections than a message holds (``MAX_OBJECTS_PER_FRAME``), cut to the strongest.
         self.truncated_frames = 0
 
@@ -204,6 +206,8 @@ class DetectionWorker:
             reason = f"{type(exc).__name__}: {exc}"
             self.error = f"revision {new.revision} not applied: {reason}; keeping revision {old.revision}"
             log.error("%s", self.error)  # noqa: TRY400 - the reason is in the message
+            if self.on_apply_failed is not None:
+                self.on_apply_failed(old, new, reason)
             return None
         self.error = None
         self.config, self.spec = new, spec
@@ -343,6 +347,7 @@ class DetectorService:
         self._last_inference_ms = 0.0
         self._embed_ms = 0.0
         self._published = 0
+        self._unsendable = 0
 
     def status_fields(self) -> StatusFields:
         errors = {}
@@ -360,6 +365,7 @@ class DetectorService:
                 "frames_published": float(self._published),
                 "dropped_frames": float(self.worker.dropped_capture + self._dropped_publish),
                 "truncated_frames": float(self.worker.truncated_frames),
+                "unsendable_frames": float(self._unsendable),
             },
         )
 
@@ -410,6 +416,12 @@ class DetectorService:
     async def run(self, ctx: ServiceContext) -> None:
         loop = asyncio.get_running_loop()
         stop = threading.Event()
+
+        def apply_failed(previous: CameraConfig, config: CameraConfig, reason: str) -> None:
+            # the follower takes the previous config back, so the same revision sent again is tried again
+            loop.call_soon_threadsafe(self.follower.apply_failed, previous, config, reason)
+
+        self.worker.on_apply_failed = apply_failed
         worker_done = asyncio.Event()
 
         async def capture() -> None:
@@ -440,13 +452,23 @@ class DetectorService:
                 continue
             result = self._results.popleft()
             embedder = self.worker.embedder
-            msg = detections_message(
-                result,
-                ctx.envelope(topic.name, cam, result.captured_at),
-                self.worker.fps,
-                self.worker.config.revision,
-                None if embedder is None else (embedder.info.model, embedder.info.dim),
-            )
+            try:
+                msg = detections_message(
+                    result,
+                    ctx.envelope(topic.name, cam, result.captured_at),
+                    self.worker.fps,
+                    self.worker.config.revision,
+                    None if embedder is None else (embedder.info.model, embedder.info.dim),
+                )
+            except (
+                ValueError
+            ) as exc:  # a frame the wire schema refuses: counted, logged now and then, skipped
+                self._unsendable += 1
+                if self._unsendable == 1 or self._unsendable % 100 == 0:
+                    log.warning(
+                        "frame %d not sent (%d so far): %s", result.frame_index, self._unsendable, exc
+                    )
+                continue
             self._embed_ms = result.embed_ms
             await ctx.bus.publish(topic, msg)
             self._published += 1

@@ -202,6 +202,13 @@ async def test_configs_a_box_cannot_apply_keep_the_last_good_one(
                 f"an unrunnable class id is refused on arrival\n{processes.logs()}",
             )
             assert _state(obs.seen, instance, "cam1")[0] == 1
+            # revision 3 again, fixed: the box took its previous config back, so it tries the revision again
+            await _publish(bus, topic_prefix, _config("cam1", 3, source=CLIP, detector={"conf_thres": 0.35}))
+            await obs.until(
+                lambda s: _state(s, instance, "cam1") == (3, ""),
+                APPLY_S,
+                f"a failed revision sent again after a fix is applied\n{processes.logs()}",
+            )
             await _publish(bus, topic_prefix, _config("cam1", 5, source=CLIP, detector={"conf_thres": 0.3}))
             await obs.until(
                 lambda s: _state(s, instance, "cam1") == (5, ""),

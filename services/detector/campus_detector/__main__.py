@@ -8,8 +8,10 @@ from pathlib import Path
 
 from campus_shared.assets import AssetError, verify_model
 from campus_shared.errors import CampusError
+from campus_shared.redaction import mask_url
 from campus_shared.runtime import service_main
 
+from campus_detector.adapters.source_guard import resolve_source
 from campus_detector.app import DetectorService, load_initial_config
 from campus_detector.settings import DetectorServiceSettings
 
@@ -28,24 +30,29 @@ def _check(settings: DetectorServiceSettings) -> list[str]:
             verify_model(settings.models_dir / model)
         except (AssetError, CampusError) as exc:
             problems.append(str(exc))
-    spec = settings.source.get_secret_value() if settings.source is not None else config.source
-    if not spec:
-        problems.append("no video source: set CAMPUS_DETECTOR_SOURCE or the camera config's source")
-    elif (problem := _file_source_problem(spec)) is not None:
-        problems.append(problem)
+    try:
+        spec = resolve_source(
+            config, settings
+        )  # the source this box would open (none, refused, unresolvable)
+    except CampusError as exc:
+        problems.append(str(exc))
+    else:
+        if (problem := _file_source_problem(spec.target)) is not None:
+            problems.append(problem)
     return problems
 
 
-def _file_source_problem(spec: str) -> str | None:
+def _file_source_problem(target: str) -> str | None:
     """Why a file or folder source cannot be read (None: it can, or the source is a stream or camera index,
     which only a connection can check)."""
-    if spec.isdigit() or "://" in spec:
+    if target.isdigit() or "://" in target:
         return None
-    path = Path(spec)
+    path = Path(target)
+    shown = mask_url(target)
     if not path.exists():
-        return f"video source {spec} not found (CAMPUS_DETECTOR_SOURCE or the camera config's source)"
+        return f"video source {shown} not found (CAMPUS_DETECTOR_SOURCE or the camera config's source)"
     if path.is_file() and not os.access(path, os.R_OK):
-        return f"video source {spec} is not readable by this user"
+        return f"video source {shown} is not readable by this user"
     return None
 
 

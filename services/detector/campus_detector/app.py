@@ -27,9 +27,10 @@ from campus_shared.codec import encode_embeddings
 from campus_shared.config import PERSON_CLASS, CameraConfig
 from campus_shared.errors import CampusError, ConfigError
 from campus_shared.live_config import ConfigFollower, subscribe_config
-from campus_shared.redaction import mask_url, mask_urls_in
+from campus_shared.redaction import mask_urls_in
 from campus_shared.runtime import RateMeter, ServiceContext, StatusFields, next_or_stop, utc_now
 from campus_shared.schemas.v1 import (
+    MAX_OBJECTS_PER_FRAME,
     CommandMessage,
     Detection,
     DetectionsMessage,
@@ -39,11 +40,11 @@ from campus_shared.schemas.v1 import (
 
 from campus_detector.adapters.detector import Detector
 from campus_detector.adapters.embedder import Embedder
-from campus_detector.adapters.sources import Frame, open_source
+from campus_detector.adapters.source_guard import SourceSpec, resolve_source
+from campus_detector.adapters.sources import Frame, FrameSource, open_source
 from campus_detector.core.config import DetectorConfig, model_kind_for
 from campus_detector.core.detections import Detections
 from campus_detector.core.embed_budget import EmbedBudget, EmbedBudgetConfig
-from campus_detector.core.errors import DetectorError
 from campus_detector.core.privacy import blur_people
 from campus_detector.core.warp import CameraMotionEstimator
 from campus_detector.settings import DetectorServiceSettings
@@ -52,6 +53,8 @@ log = logging.getLogger(__name__)
 
 #: Results waiting to be published; the oldest is dropped (and counted) when the broker is slower.
 RESULT_QUEUE_FRAMES = 8
+#: The blank frame a new config's model is tried on (height, width, channels).
+TRIAL_FRAME_HWC = (240, 320, 3)
 #: JPEG quality of snapshots.
 SNAPSHOT_JPEG_QUALITY = 80
 
@@ -62,7 +65,7 @@ def detector_config_for(config: CameraConfig) -> DetectorConfig:
     kind = model_kind_for(d.model)
     return DetectorConfig(
         model_kind=kind,
-        input_hw=(416, 416) if kind == "picodet" else d.input_size_hw,
+        input_hw=d.effective_input_hw,
         score_threshold=d.conf_thres,
         nms_iou=d.iou_thres,
         class_ids=d.classes,
@@ -110,6 +113,7 @@ class DetectionWorker:
         self._lock = threading.Lock()
         self._pending: CameraConfig | None = None
         self.config = config
+        self.spec = resolve_source(config, settings)
         self.detector = self._open_detector(config)
         self.embedder = self._open_embedder(config)
         self.budget = self._budget(config)
@@ -121,6 +125,10 @@ class DetectionWorker:
         #: A new id each time the source is opened: its frames are numbered from 0 again, and the tracker
         #: starts a new frame order for the new run instead of taking its frames for stale ones.
         self.run_id = ""
+        #: Told (from the worker thread) when a pending config could not be applied: previous, new, reason.
+        self.on_apply_failed: Callable[[CameraConfig, CameraConfig, str], None] | None = None
+        #: Frames with more detections than a message holds (``MAX_OBJECTS_PER_FRAME``), cut to the strongest.
+        self.truncated_frames = 0
 
     def model_path(self, config: CameraConfig) -> Path:
         return self.settings.models_dir / config.detector.model
@@ -132,6 +140,14 @@ class DetectionWorker:
             intra_op_threads=self.settings.intra_op_threads,
             inter_op_threads=self.settings.inter_op_threads,
         )
+
+    def _tried_detector(self, config: CameraConfig) -> Detector:
+        """A detector for a new config, run once on a small blank frame (letterboxed to the config's
+        network input), so a config the model cannot run fails now, while the previous one still runs,
+        not on the next frame."""
+        detector = self._open_detector(config)
+        detector.detect(np.zeros(TRIAL_FRAME_HWC, dtype=np.uint8))
+        return detector
 
     def _open_embedder(self, config: CameraConfig) -> Embedder | None:
         d = config.detector
@@ -148,11 +164,13 @@ class DetectionWorker:
         )
         return EmbedBudget(cfg, handoff_lines=lines)
 
-    def source_spec(self, config: CameraConfig) -> str:
-        spec = self.settings.source.get_secret_value() if self.settings.source else config.source
-        if not spec:
-            raise ConfigError("no video source: set CAMPUS_DETECTOR_SOURCE or the camera config's source")
-        return spec
+    def _open_source(self, spec: SourceSpec) -> FrameSource:
+        return open_source(
+            spec.target,
+            realtime=self.settings.realtime,
+            fps=self.settings.source_fps,
+            resize_wh=self.settings.resize_wh,
+        )
 
     def request_config(self, config: CameraConfig) -> None:
         """Thread-safe: the worker applies ``config`` before its next frame."""
@@ -163,55 +181,65 @@ class DetectionWorker:
         with self._lock:
             return self._latest
 
-    def _apply_pending(self) -> bool:
-        """Apply a pending config; True when the source must be reopened."""
+    def _apply_pending(self) -> FrameSource | None:
+        """Apply a pending config; returns the new config's source, opened, when the source changed.
+
+        All or nothing: the new source is checked and opened, and a new model loaded and tried, before the
+        config is swapped in; any exception keeps the previous config, model and source running and is
+        reported in the service's status (``error``).
+        """
         with self._lock:
             new, self._pending = self._pending, None
         if new is None:
-            return False
+            return None
         old = self.config
-        if (new.detector, new.remove_areas) != (old.detector, old.remove_areas):
-            try:
-                self.detector = self._open_detector(new)
+        source: FrameSource | None = None
+        try:
+            spec = resolve_source(new, self.settings)
+            detector, embedder = self.detector, self.embedder
+            if (new.detector, new.remove_areas) != (old.detector, old.remove_areas):
+                detector = self._tried_detector(new)
                 if (new.detector.embedding_model, new.detector.max_embeddings_per_frame == 0) != (
                     old.detector.embedding_model,
                     old.detector.max_embeddings_per_frame == 0,
                 ):
-                    self.embedder = self._open_embedder(new)
-            except (CampusError, DetectorError, OSError) as exc:
-                self.error = f"revision {new.revision}: {exc}; keeping the previous model"
-                log.error("%s", self.error)  # noqa: TRY400 - the reason is in the message
-                return False
+                    embedder = self._open_embedder(new)
+                    if embedder is not None:  # tried on one crop of the blank frame, like the model
+                        embedder.embed(np.zeros(TRIAL_FRAME_HWC, dtype=np.uint8), [[0.0, 0.0, 64.0, 128.0]])
+            budget = self._budget(new)
+            if spec != self.spec:
+                source = self._open_source(spec)
+        except Exception as exc:  # any failure keeps the last good config: never a crash
+            reason = f"{type(exc).__name__}: {exc}"
+            self.error = f"revision {new.revision} not applied: {reason}; keeping revision {old.revision}"
+            log.error("%s", self.error)  # noqa: TRY400 - the reason is in the message
+            if self.on_apply_failed is not None:
+                self.on_apply_failed(old, new, reason)
+            return None
         self.error = None
-        self.config = new
-        self.budget = self._budget(new)
-        return self.source_spec(new) != self.source_spec(old)
+        self.config, self.spec = new, spec
+        self.detector, self.embedder, self.budget = detector, embedder, budget
+        return source
 
     def run(self, emit: Callable[[FrameResult], None], stop: threading.Event) -> None:
         """Capture and detect until ``stop`` is set, a file source ends or ``max_frames`` are done.
 
         With ``loop``, a file source that ends (or has played ``max_frames``) is opened again: a new run."""
         limit = self.settings.max_frames
-        while not stop.is_set():
-            run_start = self.frames_done
-            spec = self.source_spec(self.config)
-            source = open_source(
-                spec,
-                realtime=self.settings.realtime,
-                fps=self.settings.source_fps,
-                resize_wh=self.settings.resize_wh,
-            )
-            self.fps = source.fps
-            self.run_id = new_message_id()[:16]
-            motion = CameraMotionEstimator()
-            log.info("reading %s at %.1f fps (run %s)", mask_url(spec), source.fps, self.run_id)
-            reopen = False
-            try:
+        source = self._open_source(self.spec)
+        try:
+            while not stop.is_set():
+                run_start = self.frames_done
+                self.fps = source.fps
+                self.run_id = new_message_id()[:16]
+                motion = CameraMotionEstimator()
+                log.info("reading %s at %.1f fps (run %s)", self.spec.shown, source.fps, self.run_id)
+                reopened: FrameSource | None = None
                 for frame in source:
                     if stop.is_set():
                         return
-                    if self._apply_pending():
-                        reopen = True
+                    reopened = self._apply_pending()
+                    if reopened is not None:
                         break
                     emit(self._process(frame, motion))
                     self.dropped_capture = source.dropped
@@ -221,19 +249,20 @@ class DetectionWorker:
                             log.info("stopping after %d frames (max_frames)", limit)
                             return
                         break
-            finally:
+                if reopened is None:  # the source ended (or played max_frames)
+                    if not (self.settings.loop and self.frames_done > run_start):
+                        log.info("source %s ended", self.spec.shown)
+                        return
+                    log.info(
+                        "source %s ended after %d frames; playing it again",
+                        self.spec.shown,
+                        self.frames_done - run_start,
+                    )
+                    reopened = self._open_source(self.spec)
                 source.close()
-            if reopen:
-                continue
-            if self.settings.loop and self.frames_done > run_start:
-                log.info(
-                    "source %s ended after %d frames; playing it again",
-                    mask_url(spec),
-                    self.frames_done - run_start,
-                )
-                continue
-            log.info("source %s ended", mask_url(spec))
-            return
+                source = reopened
+        finally:
+            source.close()
 
     def _process(self, frame: Frame, motion: CameraMotionEstimator) -> FrameResult:
         image = frame.image
@@ -244,6 +273,9 @@ class DetectionWorker:
         t0 = time.perf_counter()
         dets = self.detector.detect(frame.image)
         inference_ms = (time.perf_counter() - t0) * 1000.0
+        if len(dets) > MAX_OBJECTS_PER_FRAME:  # a very low threshold: the message holds the strongest only
+            dets = dets.strongest(MAX_OBJECTS_PER_FRAME)
+            self.truncated_frames += 1
         warp = motion.update(frame.image).matrix if self.config.detector.cmc_method != "none" else None
         with self._lock:
             self._latest = (frame.image, dets) if self.config.snapshot_allowed else None
@@ -344,6 +376,7 @@ class DetectorService:
         self._last_inference_ms = 0.0
         self._embed_ms = 0.0
         self._published = 0
+        self._unsendable = 0
 
     def status_fields(self) -> StatusFields:
         errors = {}
@@ -360,6 +393,8 @@ class DetectorService:
                 "embed_ms": round(self._embed_ms, 2),
                 "frames_published": float(self._published),
                 "dropped_frames": float(self.worker.dropped_capture + self._dropped_publish),
+                "truncated_frames": float(self.worker.truncated_frames),
+                "unsendable_frames": float(self._unsendable),
             },
         )
 
@@ -410,6 +445,12 @@ class DetectorService:
     async def run(self, ctx: ServiceContext) -> None:
         loop = asyncio.get_running_loop()
         stop = threading.Event()
+
+        def apply_failed(previous: CameraConfig, config: CameraConfig, reason: str) -> None:
+            # the follower takes the previous config back, so the same revision sent again is tried again
+            loop.call_soon_threadsafe(self.follower.apply_failed, previous, config, reason)
+
+        self.worker.on_apply_failed = apply_failed
         worker_done = asyncio.Event()
 
         async def capture() -> None:
@@ -453,13 +494,23 @@ class DetectorService:
                 continue
             result = self._results.popleft()
             embedder = self.worker.embedder
-            msg = detections_message(
-                result,
-                ctx.envelope(topic.name, cam, result.captured_at),
-                self.worker.fps,
-                self.worker.config.revision,
-                None if embedder is None else (embedder.info.model, embedder.info.dim),
-            )
+            try:
+                msg = detections_message(
+                    result,
+                    ctx.envelope(topic.name, cam, result.captured_at),
+                    self.worker.fps,
+                    self.worker.config.revision,
+                    None if embedder is None else (embedder.info.model, embedder.info.dim),
+                )
+            except (
+                ValueError
+            ) as exc:  # a frame the wire schema refuses: counted, logged now and then, skipped
+                self._unsendable += 1
+                if self._unsendable == 1 or self._unsendable % 100 == 0:
+                    log.warning(
+                        "frame %d not sent (%d so far): %s", result.frame_index, self._unsendable, exc
+                    )
+                continue
             self._embed_ms = result.embed_ms
             await ctx.bus.publish(topic, msg)
             self._published += 1

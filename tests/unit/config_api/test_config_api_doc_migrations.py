@@ -10,6 +10,7 @@ from campus_config_api.core.doc_migrations import (
     migrate_document,
     redact_source_credentials,
     reset_out_of_bounds_fields,
+    tracker_box_area_to_fraction,
 )
 from campus_shared.config import CameraConfig
 
@@ -78,3 +79,18 @@ def test_every_step_in_order_and_audit_diffs() -> None:
     assert "a:b@" not in str(moved)
     assert moved[0]["new"] == "rtsp://cam.example.edu/live"
     assert moved[3] == diff[3]
+
+
+def test_the_trackers_pixel_box_area_becomes_a_fraction_of_the_frame() -> None:
+    stored = _doc(frame_size_px=[768, 576])
+    stored["tracker"] = {**stored["tracker"], "min_box_area": 1000.0}
+    out = tracker_box_area_to_fraction(stored)
+    assert "min_box_area" not in out["tracker"]
+    assert out["tracker"]["min_box_frac"] == 1000.0 / (768 * 576)
+    assert CameraConfig.model_validate(migrate_document(stored)).tracker.min_box_frac == 1000.0 / (768 * 576)
+    assert "min_box_area" in stored["tracker"], "the input is not changed"
+    untouched = _doc()
+    assert tracker_box_area_to_fraction(untouched) is untouched
+    nonsense = _doc()
+    nonsense["tracker"] = {**nonsense["tracker"], "min_box_area": "big"}
+    assert tracker_box_area_to_fraction(nonsense)["tracker"].get("min_box_frac") is None

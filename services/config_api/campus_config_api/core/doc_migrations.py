@@ -4,8 +4,8 @@ The store keeps every revision's full document (``config_revisions.document``) a
 (``audit_log.diff``), and reads them back through ``CameraConfig``; when ``CameraConfig`` tightens, stored
 documents must be brought in line or they can no longer be read. Each step here is a pure function
 (document in, document out; no I/O, no clock); ``migrate_document`` applies them all in order, and
-``migrate_diff`` does the same to the values an audit row holds. The Alembic revision ``0002``
-(``migrations/versions/v0002_document_steps.py``) applies them to every stored row, once.
+``migrate_diff`` does the same to the values an audit row holds. The Alembic revision ``0003``
+(``migrations/versions/v0003_document_steps.py``) applies them to every stored row, once.
 
 Adding a step: append it to ``DOCUMENT_STEPS`` (and, if its values also appear in audit diffs, handle them
 in ``migrate_value``) with a unit test. Steps added before a release run in the same revision; after a
@@ -18,7 +18,10 @@ Steps:
    name the operator gives the box's secret file).
 2. ``clear_refused_source`` (issue 14): a source outside the allow-list (``file:``, ffmpeg protocols,
    absolute paths, the box's loopback) becomes ``""``, so the box's own source setting applies.
-3. ``reset_out_of_bounds_fields`` (issue 14): any other field outside the bounds (``campus_shared.bounds``)
+3. ``tracker_box_area_to_fraction`` (issue 15): the tracker's ``min_box_area`` in px² becomes
+   ``min_box_frac``, the same area as a fraction of the document's ``frame_size_px`` (size settings are
+   relative to the frame now, so one value serves any resolution).
+4. ``reset_out_of_bounds_fields`` (issue 14): any other field outside the bounds (``campus_shared.bounds``)
    is removed and so takes its default; a document that still does not validate is left as it is.
 """
 
@@ -92,8 +95,24 @@ def _delete_at(document: Document, loc: Sequence[int | str]) -> bool:
     return True
 
 
+def tracker_box_area_to_fraction(document: Document) -> Document:
+    """Step 3: ``tracker.min_box_area`` (px²) -> ``tracker.min_box_frac`` (of ``frame_size_px``'s area)."""
+    tracker = document.get("tracker")
+    if not isinstance(tracker, dict) or "min_box_area" not in tracker:
+        return document
+    out = copy.deepcopy(document)
+    moved = out["tracker"]
+    area = moved.pop("min_box_area")
+    size = out.get("frame_size_px")
+    default_w, default_h = CameraConfig.model_fields["frame_size_px"].default
+    w, h = size if isinstance(size, list | tuple) and len(size) == 2 else (default_w, default_h)
+    if isinstance(area, int | float) and not isinstance(area, bool) and area > 0 and w > 0 and h > 0:
+        moved["min_box_frac"] = min(1.0, float(area) / (float(w) * float(h)))
+    return out
+
+
 def reset_out_of_bounds_fields(document: Document) -> Document:
-    """Step 3: the fields ``CameraConfig`` refuses take their defaults (removed from the document)."""
+    """Step 4: the fields ``CameraConfig`` refuses take their defaults (removed from the document)."""
     out = copy.deepcopy(document)
     for _ in range(MAX_RESET_ROUNDS):
         try:
@@ -110,6 +129,7 @@ def reset_out_of_bounds_fields(document: Document) -> Document:
 DOCUMENT_STEPS: tuple[DocumentStep, ...] = (
     redact_source_credentials,
     clear_refused_source,
+    tracker_box_area_to_fraction,
     reset_out_of_bounds_fields,
 )
 

@@ -2,8 +2,8 @@
 of ``campus_config_api.core.doc_migrations`` applied to every revision and audit row (credentials out of
 ``source``, refused sources cleared, out-of-bounds fields back to their defaults).
 
-Revision ID: 0002
-Revises: 0001
+Revision ID: 0003
+Revises: 0002
 Create Date: 2026-12-19
 """
 
@@ -13,8 +13,8 @@ import sqlalchemy as sa
 from alembic import op
 from campus_config_api.core.doc_migrations import migrate_diff, migrate_document
 
-revision = "0002"
-down_revision = "0001"
+revision = "0003"
+down_revision = "0002"
 branch_labels = None
 depends_on = None
 

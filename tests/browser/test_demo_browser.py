@@ -22,7 +22,8 @@ import pytest
 from campus_shared.paths import REPO_ROOT, default_data_dir
 from playwright.sync_api import ViewportSize, sync_playwright
 
-from tests.browser.test_webapp_browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, _free_port
+from tests.browser.test_webapp_browser import _free_port
+from tests.support.browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS
 from tests.support.eventually import eventually
 from tests.support.ready import http_ok
 

@@ -20,7 +20,6 @@ import os
 import socket
 import subprocess
 import sys
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -34,30 +33,13 @@ from campus_shared.topics import TopicTree
 from paho.mqtt import publish
 from playwright.sync_api import ViewportSize, sync_playwright
 
+from tests.support.browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS
 from tests.support.eventually import eventually
 from tests.support.ready import http_ok
 from tests.support.servers import Mosquitto, OidcProvider
 
 pytestmark = [pytest.mark.browser, pytest.mark.integration]
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-dev-shm-usage",
-]
-#: Where the pages' screenshots go: docs/screenshots when CAMPUS_SCREENSHOTS=1 (`make screenshots`), else a
-#: temporary folder, so `make test` leaves the tracked pictures alone.
-SCREENSHOTS = (
-    REPO_ROOT / "docs" / "screenshots"
-    if os.environ.get("CAMPUS_SCREENSHOTS") == "1"
-    else Path(tempfile.gettempdir()) / "campus-screenshots"
-)
 DESKTOP: ViewportSize = {"width": 1280, "height": 800}
 PHONE: ViewportSize = {"width": 390, "height": 844}
 ADMIN_CLIENT = ("campus-admin", "campus-admin-secret")

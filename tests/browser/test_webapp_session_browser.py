@@ -16,11 +16,9 @@ import os
 import re
 import subprocess
 import sys
-import tempfile
 import time
 import uuid
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import cv2
@@ -28,35 +26,18 @@ import httpx
 import numpy as np
 import pytest
 from campus_shared.codec import encode
-from campus_shared.paths import REPO_ROOT, default_data_dir
+from campus_shared.paths import REPO_ROOT
 from campus_shared.schemas.v1 import OccupancyMessage, ZoneOccupancy
 from campus_shared.topics import TopicTree
 from paho.mqtt import publish
 from playwright.sync_api import Browser, FloatRect, Page, sync_playwright
 
+from tests.support.browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS
 from tests.support.ready import http_ok
 from tests.support.servers import Mosquitto, OidcProvider, Redis, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.integration]
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-dev-shm-usage",
-]
-#: Where the pages' screenshots go: docs/screenshots with CAMPUS_SCREENSHOTS=1 (`make screenshots`), else a
-#: temporary folder (as in test_webapp_browser.py).
-SCREENSHOTS = (
-    REPO_ROOT / "docs" / "screenshots"
-    if os.environ.get("CAMPUS_SCREENSHOTS") == "1"
-    else Path(tempfile.gettempdir()) / "campus-screenshots"
-)
 #: Access token lifetime of this file's provider (Keycloak's default is 300 s).
 TOKEN_TTL_S = 30
 START_TIMEOUT_S = 60.0
@@ -128,7 +109,7 @@ def api(
                 "camera_id": "cam1",
                 "name": "Session test cam1",
                 "area": "test plaza",
-                "source": str(default_data_dir() / "pets09_s2l1" / "vtest.avi"),
+                "source": "pets09_s2l1/vtest.avi",  # under the media folder; the box's setting opens it
                 "frame_size_px": [768, 576],
                 "lines": [{"name": "gate", "start": [0.5, 0.1], "end": [0.5, 0.9]}],
                 "zones": [

@@ -11,20 +11,15 @@ failed reads in a row (a file whose end is missing).
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
-import queue
-import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
-from typing import Self
 
 import cv2
 import numpy as np
-from campus_detector.adapters.sources import Frame
+from campus_detector.adapters.sources import Frame, QueuedFileSource
 
 from campus_tools.cli import UsageError
 
@@ -32,8 +27,6 @@ from campus_tools.cli import UsageError
 MAX_CONSECUTIVE_FAILURES = 250
 #: Frames decoded ahead of the consumer.
 QUEUE_FRAMES = 4
-#: Seconds the reader waits for room in the queue before checking whether it was closed.
-POLL_S = 0.5
 
 
 class VideoError(Exception):
@@ -72,11 +65,9 @@ def probe_video(path: Path) -> VideoInfo:
     return VideoInfo(fps if fps > 0 else 0.0, max(count, 0), size)
 
 
-_END = object()
-
-
-class TolerantVideoSource:
-    """Every decodable frame of a video file, as ``campus_detector`` ``Frame`` values, as fast as possible.
+class TolerantVideoSource(QueuedFileSource):
+    """Every decodable frame of a video file, as ``campus_detector`` ``Frame`` values, as fast as possible
+    (the detector's queued reader thread, numbering frames by their position in the file).
 
     Args:
         path: the video file.
@@ -88,21 +79,17 @@ class TolerantVideoSource:
     def __init__(
         self, path: Path, fps: float, resize_wh: tuple[int, int] | None = None, frame_count: int = 0
     ) -> None:
+        super().__init__(fps, realtime=False, queue_frames=QUEUE_FRAMES)
         self._capture = cv2.VideoCapture(str(path))
         if not self._capture.isOpened():
             raise VideoError(f"{path}: OpenCV cannot open this video (damaged, truncated or not a video)")
         self.path = path
-        self.fps = fps
         self.frame_count = frame_count
         self._resize_wh = resize_wh
         #: Frames that failed to decode and were skipped.
         self.failed = 0
-        self._queue: queue.Queue[object] = queue.Queue(maxsize=QUEUE_FRAMES)
-        self._stop = threading.Event()
-        self._error: BaseException | None = None
-        self._thread: threading.Thread | None = None
 
-    def _frames(self) -> Iterator[Frame]:
+    def _stamped(self) -> Iterator[Frame]:
         index = 0
         in_a_row = 0
         resize = self._resize_wh
@@ -127,54 +114,11 @@ class TolerantVideoSource:
             )
             index += 1
 
-    def _put(self, item: object) -> bool:
-        while not self._stop.is_set():
-            try:
-                self._queue.put(item, timeout=POLL_S)
-            except queue.Full:
-                continue
-            return True
-        return False
+    def _release(self) -> None:
+        self._capture.release()
 
-    def _run(self) -> None:
-        try:
-            for frame in self._frames():
-                if not self._put(frame):
-                    return
-        except BaseException as exc:  # handed to the consumer, re-raised there
-            self._error = exc
-        finally:
-            self._capture.release()
-            self._put(_END)
-
-    def __iter__(self) -> Iterator[Frame]:
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._run, name="TolerantVideoSource", daemon=True)
-            self._thread.start()
-        while True:
-            item = self._queue.get()
-            if item is _END:
-                if self._error is not None:
-                    raise VideoError(f"{self.path}: reading failed: {self._error}") from self._error
-                return
-            assert isinstance(item, Frame)
-            yield item
-
-    def close(self) -> None:
-        self._stop.set()
-        with contextlib.suppress(queue.Empty):
-            while True:
-                self._queue.get_nowait()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
+    def _read_failed(self, exc: BaseException) -> Exception:
+        return VideoError(f"{self.path}: reading failed: {exc}")
 
 
 def decoded_fraction(frames_read: int, failed: int, frame_count: int) -> float:

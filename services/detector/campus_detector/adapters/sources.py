@@ -98,8 +98,9 @@ def _stamp(index: int, image: npt.NDArray[np.uint8], original_hw: tuple[int, int
 _END = object()
 
 
-class _QueuedFileSource:
-    """Base of the file sources: a reader thread fills a bounded queue; nothing is dropped."""
+class QueuedFileSource:
+    """Base of the file sources (the offline tools' too): a reader thread fills a bounded queue; nothing is
+    dropped. A subclass gives ``_read_frames`` (or, to number frames itself, ``_stamped``)."""
 
     def __init__(self, fps: float, realtime: bool, queue_frames: int = FILE_QUEUE_FRAMES) -> None:
         self._fps = fps if fps > 0 else FALLBACK_FPS
@@ -124,6 +125,15 @@ class _QueuedFileSource:
     def _release(self) -> None:
         """Free the decoder (called in the reader thread when it ends)."""
 
+    def _stamped(self) -> Iterator[Frame]:
+        """Each frame read, stamped with its index (a subclass that skips frames keeps their positions)."""
+        for index, (image, original_hw) in enumerate(self._read_frames()):
+            yield _stamp(index, image, original_hw)
+
+    def _read_failed(self, exc: BaseException) -> Exception:
+        """The error the consumer gets when the reader thread failed with ``exc``."""
+        return DetectorError(f"reading the source failed: {mask_urls_in(str(exc))}")
+
     def _put(self, item: object) -> bool:
         while not self._stop.is_set():
             try:
@@ -135,8 +145,8 @@ class _QueuedFileSource:
 
     def _run(self) -> None:
         try:
-            for index, (image, original_hw) in enumerate(self._read_frames()):
-                if not self._put(_stamp(index, image, original_hw)):
+            for frame in self._stamped():
+                if not self._put(frame):
                     return
         except BaseException as exc:  # handed to the consumer, re-raised there
             self._error = exc
@@ -153,9 +163,7 @@ class _QueuedFileSource:
             item = self._queue.get()
             if item is _END:
                 if self._error is not None:
-                    raise DetectorError(
-                        f"reading the source failed: {mask_urls_in(str(self._error))}"
-                    ) from self._error
+                    raise self._read_failed(self._error) from self._error
                 return
             assert isinstance(item, Frame)
             if self._realtime:
@@ -182,7 +190,7 @@ class _QueuedFileSource:
         self.close()
 
 
-class VideoFileSource(_QueuedFileSource):
+class VideoFileSource(QueuedFileSource):
     """A video file decoded by OpenCV; every frame delivered, as fast as possible or in real time.
 
     Args:
@@ -225,7 +233,7 @@ class VideoFileSource(_QueuedFileSource):
         self._capture.release()
 
 
-class ImageFolderSource(_QueuedFileSource):
+class ImageFolderSource(QueuedFileSource):
     """A MOTChallenge image folder (``img1/000001.jpg`` ...), read in name order.
 
     Args:

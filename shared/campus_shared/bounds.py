@@ -21,8 +21,6 @@ INPUT_SIDE_STEP_PX = 32
 #: Frame sides (pixels) a camera may declare.
 FRAME_SIDE_MIN_PX = 16
 FRAME_SIDE_MAX_PX = 8192
-#: Largest frame area (pixels^2): the bound of area thresholds in pixels.
-FRAME_AREA_MAX_PX2 = float(FRAME_SIDE_MAX_PX * FRAME_SIDE_MAX_PX)
 #: Free text (a broker host name, names of secrets) and camera sources.
 TEXT_MAX_CHARS = 256
 SOURCE_MAX_CHARS = 1024

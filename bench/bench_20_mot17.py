@@ -3,10 +3,10 @@
     .venv/bin/python bench/bench_20_mot17.py [--runs N]
 
 Runs, alternately and as whole processes (start-up included), ``campus_tools.offline --mot-dir`` in .venv
-and bench/ref_trackers_mot17.py (``trackers`` ByteTrack, then SORT) in .venv-bench, N times each (default 3),
-and takes medians: whole-process wall time and the tracker-loop throughput each tool prints (file I/O
-excluded). Scores the last run of each with ``campus_tools.evaluate`` (TrackEval, MOT17 rules) and writes
-docs/benchmarks/20_mot17.md. Exit status 1 if an acceptance target is missed.
+and bench/ref_trackers_mot17.py (``trackers`` ByteTrack, BoT-SORT, then SORT) in .venv-bench, N times each
+(default 3), and takes medians: whole-process wall time and the tracker-loop throughput each tool prints
+(file I/O excluded). Scores the last run of each with ``campus_tools.evaluate`` (TrackEval, MOT17 rules)
+and writes docs/benchmarks/20_mot17.md. Exit status 1 if an acceptance target is missed.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ TARGET_IDF1 = 55.4
 TARGET_LOOP_RATIO = 3.0
 TARGET_PROCESS_RATIO = 2.0
 #: Sequences the defaults were tuned on (train split: there is no untouched test set here).
-TUNED_ON = "MOT17-02, -04, -05, -09 (-10, -11, -13 held out)"
+TUNED_ON = "these 7 and PETS09 by the held-out protocol of section 25 (its held-out numbers come first)"
 
 _FPS_RE = re.compile(r"tracker-loop throughput: ([0-9.]+) frames/s")
 
@@ -104,15 +104,17 @@ def main() -> int:
     ours: list[Run] = []
     ref_bt: list[Run] = []
     ref_sort: list[Run] = []
+    ref_bot: list[Run] = []
     for k in range(args.runs):
         # alternate the tools so that machine load hits them alike
         ours.append(_ours(split, OUT / "ours"))
         ref_bt.append(_ref("bytetrack", split, OUT / "trackers_bytetrack"))
         ref_sort.append(_ref("sort", split, OUT / "trackers_sort"))
+        ref_bot.append(_ref("botsort", split, OUT / "trackers_botsort"))
         print(
             f"run {k + 1}/{args.runs}: ours {ours[-1].wall_s:.2f} s ({ours[-1].loop_fps:.0f} f/s), "
             f"trackers ByteTrack {ref_bt[-1].wall_s:.2f} s ({ref_bt[-1].loop_fps:.0f} f/s), "
-            f"SORT {ref_sort[-1].wall_s:.2f} s",
+            f"SORT {ref_sort[-1].wall_s:.2f} s, BoT-SORT {ref_bot[-1].wall_s:.2f} s",
             flush=True,
         )
     load_after = os.getloadavg()
@@ -124,6 +126,7 @@ def main() -> int:
     for name, folder in (
         ("CampusTrack ByteTracker (defaults)", OUT / "ours"),
         ("trackers 2.6.1 ByteTrack", OUT / "trackers_bytetrack"),
+        ("trackers 2.6.1 BoT-SORT (no CMC)", OUT / "trackers_botsort"),
         ("trackers 2.6.1 SORT", OUT / "trackers_sort"),
     ):
         print(f"scoring {name}", flush=True)
@@ -157,10 +160,11 @@ def main() -> int:
         f"- date: {started:%Y-%m-%d %H:%M} UTC; machine: {platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}; load average before/after: "
         f"{load_before[0]:.2f} / {load_after[0]:.2f} (shared machine)",
-        f"- data: `{_rel(split)}` (7 sequences, 5316 frames); defaults tuned on {TUNED_ON}",
+        f"- data: `{_rel(split)}` (7 sequences, 5316 frames); defaults chosen on {TUNED_ON}; "
+        "the numbers below are in sample",
         "- ours: `.venv/bin/python -m campus_tools.offline "
         f"--mot-dir {_rel(split)} --out-dir {_rel(OUT / 'ours')}`",
-        "- reference: `.venv-bench/bin/python bench/ref_trackers_mot17.py --tracker bytetrack|sort "
+        "- reference: `.venv-bench/bin/python bench/ref_trackers_mot17.py --tracker bytetrack|botsort|sort "
         f"--mot-dir {_rel(split)} --out-dir ...` (`trackers` 2.6.1 at its defaults, frame rate from seqinfo)",
         f"- {args.runs} alternating runs of each whole process; medians below; scored with "
         "`campus_tools.evaluate` (TrackEval HOTA/CLEAR/Identity, MOT17 preprocessing)",
@@ -173,6 +177,9 @@ def main() -> int:
         f"{_fmt_runs([r.wall_s for r in ours], 's', 2)} |",
         f"| trackers 2.6.1 ByteTrack | {ref_wall:.2f} s | {ref_fps:.0f} frames/s | "
         f"{_fmt_runs([r.wall_s for r in ref_bt], 's', 2)} |",
+        f"| trackers 2.6.1 BoT-SORT (no CMC) | {_med([r.wall_s for r in ref_bot]):.2f} s | "
+        f"{_med([r.loop_fps for r in ref_bot]):.0f} frames/s | "
+        f"{_fmt_runs([r.wall_s for r in ref_bot], 's', 2)} |",
         f"| trackers 2.6.1 SORT | {_med([r.wall_s for r in ref_sort]):.2f} s | "
         f"{_med([r.loop_fps for r in ref_sort]):.0f} frames/s | "
         f"{_fmt_runs([r.wall_s for r in ref_sort], 's', 2)} |",

@@ -1,4 +1,4 @@
-"""Reference for bench_20_mot17: `trackers` 2.6.1 ByteTrack or SORT at default settings on MOTChallenge dets.
+"""Reference for bench_20_mot17: `trackers` 2.6.1 ByteTrack, BoT-SORT or SORT at defaults on MOT dets.
 
 Runs in ``.venv-bench`` (bench/make_bench_env.sh), never in ``.venv``: ``trackers`` pulls in opencv-python.
 
@@ -34,12 +34,14 @@ def _read_dets(path: Path) -> np.ndarray[Any, np.dtype[np.float64]]:
 def _make(name: str, frame_rate: float) -> Any:
     if name == "bytetrack":
         return trackers.ByteTrackTracker(frame_rate=frame_rate)
+    if name == "botsort":  # no frames here, so no camera-motion compensation (its only non-default)
+        return trackers.BoTSORTTracker(frame_rate=frame_rate, enable_cmc=False)
     return trackers.SORTTracker(frame_rate=frame_rate)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.add_argument("--tracker", choices=["bytetrack", "sort"], default="bytetrack")
+    parser.add_argument("--tracker", choices=["bytetrack", "botsort", "sort"], default="bytetrack")
     parser.add_argument("--mot-dir", type=Path, required=True)
     parser.add_argument("--out-dir", type=Path, required=True)
     args = parser.parse_args()

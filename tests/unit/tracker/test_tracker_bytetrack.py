@@ -395,3 +395,11 @@ def test_kalman_noise_scales_with_the_time_between_frames() -> None:
     )
     with pytest.raises(TrackerConfigError, match="kalman_fps_scaling"):
         TrackerConfig(kalman_fps_scaling=-1.0)
+
+
+@pytest.mark.parametrize("rows", [1, 2, 3, 6, 11])
+def test_column_medians_are_numpys(rows: int) -> None:
+    from campus_tracker.core.bytetrack import _column_medians
+
+    values = np.random.default_rng(rows).normal(size=(rows, 2)) * 40.0
+    assert np.array_equal(_column_medians(values), np.median(values, axis=0))

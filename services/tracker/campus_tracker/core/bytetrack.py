@@ -59,6 +59,14 @@ def split_by_score(
     return high.nonzero()[0], ((scores >= low_thresh) ^ high).nonzero()[0]
 
 
+def _column_medians(values: FloatArray) -> FloatArray:
+    """``np.median(values, axis=0)`` for a few rows, without its per-call overhead (same numbers)."""
+    ordered: FloatArray = np.sort(values, axis=0)
+    mid = ordered.shape[0] // 2
+    middle: FloatArray = ordered[mid] if ordered.shape[0] % 2 else (ordered[mid - 1] + ordered[mid]) / 2.0
+    return middle
+
+
 def _without(idx: IndexArray, took: IndexArray, n: int) -> IndexArray:
     """The indices ``idx`` (ascending, below ``n``) less ``took``, ascending."""
     free = np.zeros(n, dtype=bool)
@@ -371,7 +379,7 @@ class ByteTracker:
         if probe.rows.size < cfg.motion_min_pairs:
             return iou_all
         residual = kalman.xyxy_to_cxcywh(boxes[hi[probe.cols]])[:, :2] - tab[rows[probe.rows], 0:2]
-        tab[:, 0:2] += np.median(residual, axis=0)
+        tab[:, 0:2] += _column_medians(residual)
         return iou_xyxy(kalman.cxcywh_to_xyxy(tab[:, _MEAN]), boxes, area_a=tab[:, 2] * tab[:, 3])
 
     def _associate(

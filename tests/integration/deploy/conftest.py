@@ -100,9 +100,9 @@ class DeployedMosquitto(_Server):
         return ssl.create_default_context(cafile=str(self.secrets / "mqtt_ca_cert"))
 
 
-@pytest.fixture(scope="module")
-def broker() -> Iterator[DeployedMosquitto]:
-    """The production broker setup (TLS, generated users and ACL) under a unique topic root, per module."""
+def deployed_broker() -> Iterator[DeployedMosquitto]:
+    """Start the production broker setup (TLS, generated users and ACL for cameras cam1 and cam2) under a
+    unique topic root, yield it, stop it: the body of every module's broker fixture."""
     server = DeployedMosquitto(f"t-{uuid.uuid4().hex[:8]}/campus/v1")
     try:
         server.start()
@@ -111,3 +111,9 @@ def broker() -> Iterator[DeployedMosquitto]:
         pytest.fail(f"the deployed Mosquitto configuration did not start: {exc}", pytrace=False)
     yield server
     server.stop()
+
+
+@pytest.fixture(scope="module")
+def broker() -> Iterator[DeployedMosquitto]:
+    """The production broker setup under a unique topic root, per module."""
+    yield from deployed_broker()

@@ -12,21 +12,20 @@ from __future__ import annotations
 import contextlib
 import socket
 import threading
-import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from tests.integration.faults.procs import Processes, ServiceProcess, service_env
+from tests.integration.faults.procs import Processes, ServiceProcess
+from tests.integration.hostile.api_process import api_process
 from tests.support.eventually import eventually
 from tests.support.ready import http_ok
-from tests.support.servers import Mosquitto, OidcProvider, Redis, free_port
+from tests.support.servers import Mosquitto, OidcProvider, Redis
 
 pytestmark = pytest.mark.integration
 
-START_S = 60.0
 #: The API's head timeout here (short, so the slow-client tests finish soon; production default 10 s).
 HEAD_TIMEOUT_S = 1.0
 #: The API's head size limit here (the production default).
@@ -54,33 +53,11 @@ def api(
     tmp_path_factory: pytest.TempPathFactory, mosquitto: Mosquitto, redis_server: Redis, oidc: OidcProvider
 ) -> Iterator[Api]:
     tmp: Path = tmp_path_factory.mktemp("http-limits")
-    port = free_port()
     processes = Processes(tmp)
-    instance = f"limits-{uuid.uuid4().hex[:6]}"
-    env = service_env(
-        "config-api",
-        port=mosquitto.port,
-        topic_root=f"t-{uuid.uuid4().hex[:8]}/campus/v1",
-        instance=instance,
-        DATABASE_URL=f"sqlite+aiosqlite:///{tmp / 'config.db'}",
-        REDIS_URL=redis_server.url(0),
-        REDIS_PREFIX=f"l{instance[-6:]}",
-        HTTP_PORT=str(port),
-        HTTP_HEADER_TIMEOUT_S=str(HEAD_TIMEOUT_S),
-        OIDC__ISSUER=oidc.issuer,
-        OIDC__AUDIENCE=oidc.audience,
-        WEB_ENABLED="false",
-        LOG_LEVEL="WARNING",
-    )
-    proc = processes.start("config-api", env, instance)
     try:
-
-        def running() -> None:
-            if not proc.alive:
-                pytest.fail(f"the config API ended while starting\n{proc.log_tail()}")
-
-        http_ok(f"http://127.0.0.1:{port}/healthz", timeout_s=START_S, alive=running, what="the config API")
-        yield Api("127.0.0.1", port, proc)
+        limits = {"HTTP_HEADER_TIMEOUT_S": str(HEAD_TIMEOUT_S)}
+        for running in api_process(tmp, mosquitto, redis_server, oidc, processes, **limits):
+            yield Api("127.0.0.1", running.port, running.proc)
     finally:
         processes.stop_all()
 

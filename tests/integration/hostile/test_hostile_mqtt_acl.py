@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import uuid
 from collections.abc import AsyncIterator, Iterator
 
 import pytest
 
-from tests.integration.deploy.conftest import DeployedMosquitto, mqtt_auth
+from tests.integration.deploy.conftest import DeployedMosquitto, deployed_broker, mqtt_auth
 from tests.support.mqtt_client import TestClient
 
 pytestmark = pytest.mark.integration
@@ -34,14 +33,7 @@ DENIED_GRACE_S = 0.5
 @pytest.fixture(scope="module")
 def production_broker() -> Iterator[DeployedMosquitto]:
     """deploy/mosquitto/mosquitto.conf with the generated users and ACL (cameras cam1, cam2)."""
-    server = DeployedMosquitto(f"t-{uuid.uuid4().hex[:8]}/campus/v1")
-    try:
-        server.start()
-    except Exception as exc:
-        server.stop()
-        pytest.fail(f"the deployed Mosquitto configuration did not start: {exc}", pytrace=False)
-    yield server
-    server.stop()
+    yield from deployed_broker()
 
 
 @contextlib.asynccontextmanager

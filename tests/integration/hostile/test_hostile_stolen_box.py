@@ -43,7 +43,7 @@ from campus_shared.schemas.v1 import (
 from pydantic import SecretStr
 
 from tests.integration.config_api.conftest import RunningApi, create_camera, make_settings, run_api
-from tests.integration.deploy.conftest import DeployedMosquitto
+from tests.integration.deploy.conftest import DeployedMosquitto, deployed_broker
 from tests.support.eventually import eventually_async
 from tests.support.mqtt_client import TestClient
 from tests.support.servers import Mosquitto, OidcProvider
@@ -66,14 +66,7 @@ JPEG_CAM2 = bytes.fromhex("ffd8ffe000104a46494600010100000100010000") + b"cam2" 
 @pytest.fixture(scope="module")
 def production_broker() -> Iterator[DeployedMosquitto]:
     """deploy/mosquitto/mosquitto.conf with the generated users and ACL (cameras cam1, cam2)."""
-    server = DeployedMosquitto(f"t-{uuid.uuid4().hex[:8]}/campus/v1")
-    try:
-        server.start()
-    except Exception as exc:
-        server.stop()
-        pytest.fail(f"the deployed Mosquitto configuration did not start: {exc}", pytrace=False)
-    yield server
-    server.stop()
+    yield from deployed_broker()
 
 
 def broker_settings(broker: DeployedMosquitto, user: str, **extra: Any) -> MqttSettings:

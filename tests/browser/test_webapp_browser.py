@@ -287,7 +287,7 @@ def test_admin_app_end_to_end(
             eventually(
                 lambda: int(zone_bubble.get_attribute("data-people") or -1) == api_people(),
                 what="the map's bubble shows the API's count",
-                timeout_s=10,
+                timeout_s=30,  # people walk in and out between the two reads: wait for a moment they agree
                 interval_s=0.5,
             )
         assert int(zone_bubble.get_attribute("data-people") or -1) == api_people()

@@ -16,11 +16,14 @@ import re
 import signal
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from campus_shared.paths import REPO_ROOT, default_data_dir
-from playwright.sync_api import ViewportSize
+from playwright.sync_api import Browser, Page, ViewportSize
 
 from tests.support.browser import SCREENSHOTS, chromium
 from tests.support.eventually import eventually
@@ -36,76 +39,97 @@ START_TIMEOUT_S = 90.0
 WAIT_MS = 60_000
 
 
-@pytest.mark.timeout(400)
-def test_demo_sign_in_and_pages(tmp_path: Path) -> None:
+@dataclass(frozen=True, slots=True)
+class Demo:
+    """A running ``campus_tools.demo`` and where its web app and logs are."""
+
+    proc: subprocess.Popen[bytes]
+    base: str
+    out_log: Path
+    err_log: Path
+
+    def running(self) -> None:
+        """Fail the test (with the demo's log) if the demo has ended."""
+        if self.proc.poll() is not None:
+            pytest.fail(f"the demo ended ({self.proc.returncode}):\n{self.err_log.read_text()[-3000:]}")
+
+
+@contextmanager
+def _demo(tmp_path: Path, max_frames: int) -> Iterator[Demo]:
+    """Start the interactive demo on a free port and wait for its web app; stop it (SIGINT, then kill)."""
     if not (default_data_dir() / "pets09_s2l1" / "vtest.avi").is_file():
         pytest.fail(f"PETS09 clip not found under {default_data_dir()}")
     port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    log = tmp_path / "demo.log"
-    args = [
-        sys.executable,
-        "-m",
-        "campus_tools.demo",
-        "--port",
-        str(port),
-        "--max-frames",
-        str(DEMO_FRAMES),
-    ]
-    with log.open("wb") as out:
-        proc = subprocess.Popen(
-            args, stdout=out, stderr=subprocess.STDOUT, cwd=REPO_ROOT, env=dict(os.environ)
-        )
+    out_log, err_log = tmp_path / "demo.out", tmp_path / "demo.err"
+    args = [sys.executable, "-m", "campus_tools.demo", "--port", str(port), "--max-frames", str(max_frames)]
+    with out_log.open("wb") as out, err_log.open("wb") as err:
+        proc = subprocess.Popen(args, stdout=out, stderr=err, cwd=REPO_ROOT, env=dict(os.environ))
+    demo = Demo(proc, f"http://127.0.0.1:{port}", out_log, err_log)
     try:
-
-        def running() -> None:
-            if proc.poll() is not None:
-                pytest.fail(f"the demo ended ({proc.returncode}):\n{log.read_text()[-3000:]}")
-
-        http_ok(f"{base}/healthz", timeout_s=START_TIMEOUT_S, alive=running, what="the demo serves /healthz")
-        with chromium() as browser:
-            page = browser.new_page(viewport=DESKTOP)
-            errors: list[str] = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.set_default_timeout(WAIT_MS)
-            page.goto(f"{base}/")
-            page.click("#sign-in")
-            page.locator("#demo-admin").wait_for()
-            SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(SCREENSHOTS / "demo-signin.png"))
-            page.click("#demo-admin")
-            page.locator("#who").get_by_text("demo-admin").wait_for()
-            for cam in ("west", "east"):
-                row = page.locator(f'#cameras tr[data-camera="{cam}"]')
-                row.locator('[data-status="online"]').wait_for()
-                row.locator("td.rev-applied").get_by_text("1 / 1", exact=True).wait_for()
-            page.screenshot(path=str(SCREENSHOTS / "demo-cameras.png"), full_page=True)
-
-            page.goto(f"{base}/#/cameras/east/draw")
-            page.locator('#snapshot[src^="blob:"]').wait_for()
-            page.locator("#reprojection").wait_for()
-            assert "Reprojection error" in page.locator("#reprojection").inner_text()
-            page.screenshot(path=str(SCREENSHOTS / "demo-editor.png"), full_page=True)
-
-            page.goto(f"{base}/#/map")
-            for zone in ("west/west_path", "east/junction"):
-                page.locator(f'circle.bubble[data-zone="{zone}"]').wait_for()
-            # the people the demo's trackers follow, as dots labelled with their global ids, and the
-            # walks re-identification matched between the two views as a flow arrow
-            page.locator("circle.person").first.wait_for()
-            page.locator("line.flow").first.wait_for()
-            flow = page.locator("line.flow").first
-            assert {flow.get_attribute("data-from"), flow.get_attribute("data-to")} == {"west", "east"}
-            page.wait_for_timeout(2500)  # one more poll of the live occupancy
-            page.screenshot(path=str(SCREENSHOTS / "demo-map.png"), full_page=True)
-            assert not errors, errors
+        http_ok(
+            f"{demo.base}/healthz",
+            timeout_s=START_TIMEOUT_S,
+            alive=demo.running,
+            what="the demo serves /healthz",
+        )
+        yield demo
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def _signed_in(browser: Browser, base: str, errors: list[str], signin_shot: str | None = None) -> Page:
+    """A page signed in as the demo admin (auth code + PKCE at the demo's provider); page errors go to
+    ``errors``; ``signin_shot`` names a screenshot of the provider's sign-in page."""
+    page = browser.new_page(viewport=DESKTOP)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.set_default_timeout(WAIT_MS)
+    page.goto(f"{base}/")
+    page.click("#sign-in")
+    page.locator("#demo-admin").wait_for()
+    if signin_shot is not None:
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(SCREENSHOTS / signin_shot))
+    page.click("#demo-admin")
+    page.locator("#who").get_by_text("demo-admin").wait_for()
+    return page
+
+
+@pytest.mark.timeout(400)
+def test_demo_sign_in_and_pages(tmp_path: Path) -> None:
+    with _demo(tmp_path, DEMO_FRAMES) as demo, chromium() as browser:
+        base = demo.base
+        errors: list[str] = []
+        page = _signed_in(browser, base, errors, signin_shot="demo-signin.png")
+        for cam in ("west", "east"):
+            row = page.locator(f'#cameras tr[data-camera="{cam}"]')
+            row.locator('[data-status="online"]').wait_for()
+            row.locator("td.rev-applied").get_by_text("1 / 1", exact=True).wait_for()
+        page.screenshot(path=str(SCREENSHOTS / "demo-cameras.png"), full_page=True)
+
+        page.goto(f"{base}/#/cameras/east/draw")
+        page.locator('#snapshot[src^="blob:"]').wait_for()
+        page.locator("#reprojection").wait_for()
+        assert "Reprojection error" in page.locator("#reprojection").inner_text()
+        page.screenshot(path=str(SCREENSHOTS / "demo-editor.png"), full_page=True)
+
+        page.goto(f"{base}/#/map")
+        for zone in ("west/west_path", "east/junction"):
+            page.locator(f'circle.bubble[data-zone="{zone}"]').wait_for()
+        # the people the demo's trackers follow, as dots labelled with their global ids, and the
+        # walks re-identification matched between the two views as a flow arrow
+        page.locator("circle.person").first.wait_for()
+        page.locator("line.flow").first.wait_for()
+        flow = page.locator("line.flow").first
+        assert {flow.get_attribute("data-from"), flow.get_attribute("data-to")} == {"west", "east"}
+        page.wait_for_timeout(2500)  # one more poll of the live occupancy
+        page.screenshot(path=str(SCREENSHOTS / "demo-map.png"), full_page=True)
+        assert not errors, errors
 
 
 #: Frames per pass of the clip in the looping test (about 3 s at the clip's 7 fps).
@@ -126,38 +150,19 @@ def _restarts(log: Path) -> dict[str, int]:
 def test_demo_keeps_snapshots_and_live_apply_after_the_clip_played_twice(tmp_path: Path) -> None:
     """The interactive demo loops its clip: after two passes the editor still gets a snapshot, a saved
     change is applied by the running detector and tracker, and SIGTERM ends it with the summary."""
-    if not (default_data_dir() / "pets09_s2l1" / "vtest.avi").is_file():
-        pytest.fail(f"PETS09 clip not found under {default_data_dir()}")
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    out_log, err_log = tmp_path / "demo.out", tmp_path / "demo.err"
-    args = [sys.executable, "-m", "campus_tools.demo", "--port", str(port), "--max-frames", str(LOOP_FRAMES)]
-    with out_log.open("wb") as out, err_log.open("wb") as err:
-        proc = subprocess.Popen(args, stdout=out, stderr=err, cwd=REPO_ROOT, env=dict(os.environ))
-    try:
-
-        def running() -> None:
-            if proc.poll() is not None:
-                pytest.fail(f"the demo ended ({proc.returncode}):\n{err_log.read_text()[-3000:]}")
-
-        http_ok(f"{base}/healthz", timeout_s=START_TIMEOUT_S, alive=running, what="the demo serves /healthz")
+    with _demo(tmp_path, LOOP_FRAMES) as demo:
+        base = demo.base
 
         def played_twice() -> None:
-            running()
-            counts = _restarts(err_log)
+            demo.running()
+            counts = _restarts(demo.err_log)
             assert all(counts.get(cam, 0) >= LOOP_PASSES for cam in ("west", "east")), counts
 
         eventually(played_twice, what=f"the clip played {LOOP_PASSES + 1} times", timeout_s=START_TIMEOUT_S)
-        assert "CampusTrack demo ready: web app on" in out_log.read_text()
+        assert "CampusTrack demo ready: web app on" in demo.out_log.read_text()
         with chromium() as browser:
-            page = browser.new_page(viewport=DESKTOP)
             errors: list[str] = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.set_default_timeout(WAIT_MS)
-            page.goto(f"{base}/")
-            page.click("#sign-in")
-            page.click("#demo-admin")
-            page.locator("#who").get_by_text("demo-admin").wait_for()
+            page = _signed_in(browser, base, errors)
             row = page.locator('#cameras tr[data-camera="east"]')
             row.locator('[data-status="online"]').wait_for()
 
@@ -173,13 +178,9 @@ def test_demo_keeps_snapshots_and_live_apply_after_the_clip_played_twice(tmp_pat
             applied = page.locator('#cameras tr[data-camera="east"] td.rev-applied')
             applied.get_by_text("2 / 2", exact=True).wait_for()
             assert not errors, errors
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 0, err_log.read_text()[-3000:]
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    text = out_log.read_text()
+        demo.proc.send_signal(signal.SIGTERM)
+        assert demo.proc.wait(timeout=60) == 0, demo.err_log.read_text()[-3000:]
+    text = demo.out_log.read_text()
     assert "CampusTrack demo summary" in text
     summary = json.loads(text.strip().splitlines()[-1])
     assert summary["cameras"]["east"]["frames"] > LOOP_FRAMES * LOOP_PASSES, summary["cameras"]

@@ -10,18 +10,15 @@ from pathlib import Path
 
 import pytest
 from campus_detector.embedding import embedder_wanted
-from campus_shared.paths import default_data_dir
-from campus_tools.deployed import DeployedSettings, run_deployed
-from campus_tools.detect import resolve_model
 from campus_tools.evaluate import evaluate_frames
-from campus_tools.pipeline import PipelineSettings, camera_for, run_pipeline
+from campus_tools.pipeline import camera_for
 
+from tests.support.edge_runs import pets_file, run_both
 from tests.support.servers import Mosquitto
 
 pytestmark = pytest.mark.integration
 
 FRAMES = 120
-PETS = default_data_dir() / "pets09_s2l1"
 #: Measured on this prefix: MOTA 71.8 / IDF1 76.1 (the whole clip scores higher: bench 35).
 MIN_MOTA = 65.0
 MIN_IDF1 = 65.0
@@ -29,41 +26,13 @@ MIN_IDF1 = 65.0
 AGREEMENT = 1.5
 
 
-def _need(path: Path) -> Path:
-    if not path.exists():
-        pytest.fail(f"PETS09 data not found: looked for {path} (set up ../shared/data)")
-    return path
-
-
 def test_deployed_camera_scores_what_the_offline_pipeline_scores(
     mosquitto: Mosquitto, topic_prefix: str, tmp_path: Path
 ) -> None:
-    video, gt, seqinfo = _need(PETS / "vtest.avi"), _need(PETS / "gt" / "gt.txt"), _need(PETS / "seqinfo.ini")
-    deployed_out = tmp_path / "deployed.txt"
-    result = run_deployed(
-        DeployedSettings(
-            source=video,
-            out=deployed_out,
-            mqtt_port=mosquitto.port,
-            fps=7.0,
-            max_frames=FRAMES,
-            topic_root=topic_prefix,
-        )
-    )
-    assert result.frames_received == FRAMES, f"{result.dropped} frames' tracks never came off the topic"
-
-    offline_out = tmp_path / "offline.txt"
-    run_pipeline(
-        PipelineSettings(
-            source=video,
-            seqinfo=seqinfo,
-            out=offline_out,
-            model_path=resolve_model(None, None),
-            max_frames=FRAMES,
-        )
-    )
-    deployed = evaluate_frames(gt, seqinfo, deployed_out, 1, FRAMES, mot15=True).combined
-    offline = evaluate_frames(gt, seqinfo, offline_out, 1, FRAMES, mot15=True).combined
+    gt, seqinfo = pets_file("gt", "gt.txt"), pets_file("seqinfo.ini")
+    runs = run_both(mqtt_port=mosquitto.port, topic_root=topic_prefix, out_dir=tmp_path, frames=FRAMES)
+    deployed = evaluate_frames(gt, seqinfo, runs.deployed_out, 1, FRAMES, mot15=True).combined
+    offline = evaluate_frames(gt, seqinfo, runs.offline_out, 1, FRAMES, mot15=True).combined
     assert abs(deployed.mota - offline.mota) <= AGREEMENT, (deployed.mota, offline.mota)
     assert abs(deployed.idf1 - offline.idf1) <= AGREEMENT, (deployed.idf1, offline.idf1)
     assert deployed.mota >= MIN_MOTA, f"deployed MOTA {deployed.mota:.1f}"
@@ -81,36 +50,15 @@ def test_with_a_handoff_line_the_pipeline_embeds_as_the_deployed_camera_does(
     """Issue 15 Build 5: a camera config with a handoff line runs the embedder in the detector service and in
     the offline pipeline alike (``campus_detector.embedding``: same budget, same crops; the tracker gets them
     through float16 either way), so both write the same tracks, row for row."""
-    video, seqinfo = _need(PETS / "vtest.avi"), _need(PETS / "seqinfo.ini")
     camera = camera_for(HANDOFF_SCENE)
     assert embedder_wanted(camera) is not None, "the scene has no handoff line"
-    deployed_out = tmp_path / "deployed.txt"
-    result = run_deployed(
-        DeployedSettings(
-            source=video,
-            out=deployed_out,
-            mqtt_port=mosquitto.port,
-            fps=7.0,
-            max_frames=HANDOFF_FRAMES,
-            camera=camera,
-            topic_root=topic_prefix,
-        )
+    runs = run_both(
+        mqtt_port=mosquitto.port,
+        topic_root=topic_prefix,
+        out_dir=tmp_path,
+        frames=HANDOFF_FRAMES,
+        camera=camera,
     )
-    assert result.frames_received == HANDOFF_FRAMES, f"{result.dropped} frames' tracks never arrived"
-
-    offline_out = tmp_path / "offline.txt"
-    offline = run_pipeline(
-        PipelineSettings(
-            source=video,
-            seqinfo=seqinfo,
-            out=offline_out,
-            model_path=resolve_model(camera.detector.model, None),
-            max_frames=HANDOFF_FRAMES,
-            camera=camera,
-        )
-    )
-    assert offline.embeddings > HANDOFF_FRAMES, f"only {offline.embeddings} embeddings"
-    deployed_rows = deployed_out.read_text(encoding="utf-8").splitlines()
-    offline_rows = offline_out.read_text(encoding="utf-8").splitlines()
-    assert deployed_rows, "the deployed camera published no tracks"
-    assert deployed_rows == offline_rows
+    assert runs.offline.embeddings > HANDOFF_FRAMES, f"only {runs.offline.embeddings} embeddings"
+    assert runs.deployed_rows, "the deployed camera published no tracks"
+    assert runs.deployed_rows == runs.offline_rows

@@ -17,17 +17,15 @@ from campus_detector.settings import DetectorServiceSettings
 from campus_shared.assets import int8_file_for, sidecar_path, verify_derived_model
 from campus_shared.config import CameraConfig
 from campus_shared.paths import default_data_dir, default_models_dir
-from campus_tools.deployed import DeployedSettings, run_deployed
-from campus_tools.detect import resolve_model
 from campus_tools.embedcheck import load_crops
-from campus_tools.pipeline import PipelineSettings, camera_for, run_pipeline
+from campus_tools.pipeline import camera_for
 from campus_tools.quantize import build_int8
 
+from tests.support.edge_runs import PETS, run_both
 from tests.support.servers import Mosquitto
 
 pytestmark = pytest.mark.integration
 
-PETS = default_data_dir() / "pets09_s2l1"
 HANDOFF_SCENE = Path(__file__).resolve().parents[2] / "scenes" / "pets09_handoff.json"
 FRAMES = 40
 OSNET = "osnet_x0_25_msmt17.onnx"
@@ -72,40 +70,17 @@ def test_the_int8_model_is_checked_and_embeds_like_fp32(int8_cache: Path) -> Non
 def test_deployed_and_offline_int8_cameras_write_the_same_tracks(
     int8_cache: Path, mosquitto: Mosquitto, topic_prefix: str, tmp_path: Path
 ) -> None:
-    video, seqinfo = PETS / "vtest.avi", PETS / "seqinfo.ini"
-    if not video.is_file():
-        pytest.fail(f"PETS09 data not found: looked for {video} (set up ../shared/data)")
-    camera = _int8_camera()
-    deployed_out = tmp_path / "deployed.txt"
-    result = run_deployed(
-        DeployedSettings(
-            source=video,
-            out=deployed_out,
-            mqtt_port=mosquitto.port,
-            fps=7.0,
-            max_frames=FRAMES,
-            camera=camera,
-            topic_root=topic_prefix,
-            model_cache_dir=int8_cache,
-        )
+    runs = run_both(
+        mqtt_port=mosquitto.port,
+        topic_root=topic_prefix,
+        out_dir=tmp_path,
+        frames=FRAMES,
+        camera=_int8_camera(),
+        model_cache_dir=int8_cache,
     )
-    assert result.frames_received == FRAMES, f"{result.dropped} frames' tracks never arrived"
-    offline_out = tmp_path / "offline.txt"
-    offline = run_pipeline(
-        PipelineSettings(
-            source=video,
-            seqinfo=seqinfo,
-            out=offline_out,
-            model_path=resolve_model(camera.detector.model, None),
-            max_frames=FRAMES,
-            camera=camera,
-            model_cache_dir=int8_cache,
-        )
-    )
-    assert offline.embeddings > FRAMES, f"only {offline.embeddings} embeddings"
-    deployed_rows = deployed_out.read_text(encoding="utf-8").splitlines()
-    assert deployed_rows, "the deployed camera published no tracks"
-    assert deployed_rows == offline_out.read_text(encoding="utf-8").splitlines()
+    assert runs.offline.embeddings > FRAMES, f"only {runs.offline.embeddings} embeddings"
+    assert runs.deployed_rows, "the deployed camera published no tracks"
+    assert runs.deployed_rows == runs.offline_rows
 
 
 def test_the_detector_status_says_which_precision_runs(int8_cache: Path, tmp_path: Path) -> None:

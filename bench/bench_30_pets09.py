@@ -51,6 +51,9 @@ EDGE_ARGS = ["--resize", "640x360", "--input-size", "384x640", "--threads", "2"]
 HANDOFF_SCENE = ROOT / "tests" / "scenes" / "pets09_handoff.json"
 EMBED_LABEL = "ours, edge + embeddings"
 INT8_LABEL = f"{EMBED_LABEL}, int8"
+#: The same runs with onnxruntime's busy-waiting threads (``--spinning``; the default is off).
+EDGE_SPIN_LABEL = "ours, edge, spinning"
+EMBED_SPIN_LABEL = f"{EMBED_LABEL}, spinning"
 FLOOR_RUNS = 100
 PLAIN_CONF = 0.4
 
@@ -92,6 +95,8 @@ def _variants(int8_args: tuple[str, ...]) -> list[Variant]:
         Variant(EMBED_LABEL, True, (*EDGE_ARGS, *embed)),
         Variant(f"{EMBED_LABEL}, in line", True, (*EDGE_ARGS, *embed, "--embed-in-line")),
         Variant(INT8_LABEL, True, (*EDGE_ARGS, *int8_args)),
+        Variant(EDGE_SPIN_LABEL, True, (*EDGE_ARGS, "--spinning")),
+        Variant(EMBED_SPIN_LABEL, True, (*EDGE_ARGS, *embed, "--spinning")),
     ]
 
 
@@ -278,6 +283,14 @@ def main() -> int:
     m_embed = scores[EMBED_LABEL]
     m_int8 = scores[INT8_LABEL]
 
+    def spin_ratio(sleeping: str, spinning: str) -> float:
+        return _med(
+            [
+                float(a["fps"]) / float(b["fps"])
+                for a, b in zip(samples[sleeping], samples[spinning], strict=True)
+            ]
+        )
+
     def met(ok: bool) -> str:
         return "yes" if ok else "**no**"
 
@@ -305,6 +318,11 @@ def main() -> int:
         f"- ours / plain FPS at the default input ({labels[1].split(', ')[1]}): {fps_ratio_default:.2f}x "
         "(median of per-run ratios)",
         f"- ours / plain FPS at the edge setting: {fps_ratio_edge:.2f}x",
+        "- onnxruntime threads that sleep between operators (the default) against busy-waiting ones "
+        f"(`--spinning`), FPS ratio: {spin_ratio(labels[2], EDGE_SPIN_LABEL):.2f}x at the edge, "
+        f"{spin_ratio(EMBED_LABEL, EMBED_SPIN_LABEL):.2f}x at the edge with embeddings (median of per-run "
+        "ratios; the floor is measured on the run's own session, so with sleeping threads it is a sleeping "
+        "session's)",
         f"- ours, edge: steady per-frame time / bare session.run = {ratio(labels[2]):.2f} against the floor "
         f"measured after the run, {ratio_loop(labels[2]):.2f} against the session.run calls inside the loop "
         "(same load as the frames; target <= 1.3)",
@@ -312,7 +330,7 @@ def main() -> int:
         f"{med(EMBED_LABEL, 'embeddings'):.0f} embeddings in the clip; process CPU per frame "
         f"{med(EMBED_LABEL, 'cpu_ms_per_frame'):.1f} ms vs {med(labels[2], 'cpu_ms_per_frame'):.1f} ms at "
         "the edge without embeddings (CPU time of every thread: less load-sensitive than FPS; with "
-        "spinning onnxruntime threads it includes their busy-wait); the embedder runs on its own thread, "
+        "`--spinning` it includes the threads' busy-wait); the embedder runs on its own thread, "
         "overlapping the next frame's detection, and the scene (the line's counting) runs too",
         f"- edge + embeddings, int8 OSNet: MOTA {m_int8[0]:.2f} / IDF1 {m_int8[1]:.2f}; "
         f"process CPU per frame {med(INT8_LABEL, 'cpu_ms_per_frame'):.1f} ms (`INT8_SCENE.json` = the "

@@ -40,6 +40,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 from campus_detector.adapters.detector import Detector
+from campus_detector.adapters.onnx_model import DEFAULT_ALLOW_SPINNING
 from campus_detector.adapters.sources import ImageFolderSource
 from campus_detector.core.config import DetectorConfig, model_kind_for
 from campus_detector.core.detections import Detections
@@ -139,7 +140,8 @@ class PipelineSettings:
         score_threshold: detector score threshold (default: a default camera's).
         nms_iou: detector NMS IoU (default: a default camera's; ``None``: the model card's).
         threads: onnxruntime intra-op threads.
-        allow_spinning: let onnxruntime's threads busy-wait between operators (its default).
+        allow_spinning: let onnxruntime's threads busy-wait between operators (off by default, as in the
+            detector service: ``campus_detector.adapters.onnx_model.DEFAULT_ALLOW_SPINNING``).
         resize_wh: scale frames to this width and height before detection (``None``: as stored).
         max_frames: stop after this many frames (``None``: the whole source).
         tracker: tracker settings (default: a default camera's).
@@ -164,7 +166,7 @@ class PipelineSettings:
     score_threshold: float = DEFAULT_CAMERA.detector.conf_thres
     nms_iou: float | None = DEFAULT_CAMERA.detector.iou_thres
     threads: int = 2
-    allow_spinning: bool = True
+    allow_spinning: bool = DEFAULT_ALLOW_SPINNING
     resize_wh: tuple[int, int] | None = None
     max_frames: int | None = None
     tracker: TrackerConfig = dataclasses.field(default_factory=camera_tracker_config)
@@ -538,9 +540,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads (default 2)")
     p.add_argument(
-        "--no-spinning",
+        "--spinning",
         action="store_true",
-        help="onnxruntime threads sleep instead of busy-waiting (better when the cores are shared)",
+        help="onnxruntime threads busy-wait between operators instead of sleeping (off by default, as in "
+        "the detector service: sleeping leaves the shared cores to the reader, embedder and tracker)",
     )
     p.add_argument(
         "--tracker-config",
@@ -645,7 +648,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         score_threshold=det.conf_thres if args.conf is None else args.conf,
         nms_iou=det.iou_thres,
         threads=args.threads,
-        allow_spinning=not args.no_spinning,
+        allow_spinning=args.spinning,
         resize_wh=args.resize,
         max_frames=args.max_frames,
         tracker=tracker_cfg,

@@ -159,6 +159,7 @@ class DetectionWorker:
             detector_config_for(config),
             intra_op_threads=self.settings.intra_op_threads,
             inter_op_threads=self.settings.inter_op_threads,
+            allow_spinning=self.settings.allow_spinning,
         )
 
     def _tried_detector(self, config: CameraConfig) -> Detector:

@@ -10,6 +10,8 @@ from campus_shared.runtime import ServiceSettings
 from pydantic import Field, field_validator
 from pydantic_settings import SettingsConfigDict
 
+from campus_detector.adapters.onnx_model import DEFAULT_ALLOW_SPINNING
+
 
 class DetectorServiceSettings(ServiceSettings):
     """Settings of ``python -m campus_detector``."""
@@ -59,6 +61,11 @@ class DetectorServiceSettings(ServiceSettings):
     )
     intra_op_threads: int = Field(2, ge=1, le=64, description="onnxruntime threads inside an operator")
     inter_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads across operators")
+    allow_spinning: bool = Field(
+        DEFAULT_ALLOW_SPINNING,
+        description="let onnxruntime's threads busy-wait between operators (off: they sleep and leave the "
+        "box's shared cores to the reader, embedder and tracker; on can help a box that runs nothing else)",
+    )
     max_frames: int | None = Field(None, ge=1, description="stop after this many frames (tests, demos)")
     stop_at_end: bool = Field(True, description="end the service when a file source ends")
     loop: bool = Field(

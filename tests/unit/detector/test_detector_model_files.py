@@ -72,5 +72,12 @@ def test_session_options_latency_settings() -> None:
     assert opts.execution_mode == ort.ExecutionMode.ORT_SEQUENTIAL
     assert opts.graph_optimization_level == ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     assert opts.get_session_config_entry("session.intra_op.allow_spinning") == "0"
+    # the services' and tools' default: threads sleep between operators
+    default = session_options(2, 1)
+    assert default.get_session_config_entry("session.intra_op.allow_spinning") == "0"
+    assert default.get_session_config_entry("session.inter_op.allow_spinning") == "0"
+    spinning = session_options(2, 1, allow_spinning=True)
+    with pytest.raises(RuntimeError, match="does not have configuration"):  # onnxruntime's default: spin
+        spinning.get_session_config_entry("session.intra_op.allow_spinning")
     with pytest.raises(DetectorError, match="thread counts"):
         session_options(0, 1)

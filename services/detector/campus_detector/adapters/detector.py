@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from campus_shared.paths import default_models_dir
 
-from campus_detector.adapters.onnx_model import load_session
+from campus_detector.adapters.onnx_model import DEFAULT_ALLOW_SPINNING, load_session
 from campus_detector.core.config import DEFAULT_MODEL_FILE, DetectorConfig
 from campus_detector.core.detections import Detections
 from campus_detector.core.errors import DetectorError
@@ -49,7 +49,7 @@ class Detector:
         config: DetectorConfig | None = None,
         intra_op_threads: int = DEFAULT_INTRA_OP_THREADS,
         inter_op_threads: int = DEFAULT_INTER_OP_THREADS,
-        allow_spinning: bool = True,
+        allow_spinning: bool = DEFAULT_ALLOW_SPINNING,
     ) -> None:
         self.model_path = model_path or default_model_path()
         self.config = config or DetectorConfig()

@@ -11,14 +11,22 @@ from campus_detector.core.errors import DetectorError
 
 #: onnxruntime log level for session creation: 3 = errors only (PicoDet's graph warns once per initializer).
 ORT_LOG_SEVERITY_ERROR = 3
+#: Whether onnxruntime's worker threads busy-wait between operators, for every session the services and
+#: tools open unless told otherwise: off. An edge box's few cores are shared by the frame reader, the
+#: embedder thread, the tracker process and the broker; spinning threads take CPU from them while they
+#: wait. Measured on PETS09 at the edge setting (2 threads, this 2-core VM, interleaved, 3 runs each):
+#: without spinning 55.1 FPS without embeddings and 40.0 with them, spinning 51.2 and 36.4, and the
+#: spinning runs scattered more (39-62 FPS). ``CAMPUS_DETECTOR_ALLOW_SPINNING`` / ``--spinning`` turn it on.
+DEFAULT_ALLOW_SPINNING = False
 
 
 def session_options(
-    intra_op_threads: int, inter_op_threads: int, allow_spinning: bool = True
+    intra_op_threads: int, inter_op_threads: int, allow_spinning: bool = DEFAULT_ALLOW_SPINNING
 ) -> ort.SessionOptions:
     """Options for one-frame-at-a-time inference: all graph optimisations, sequential execution.
 
-    ``allow_spinning``: onnxruntime's worker threads busy-wait between operators (its default). On a quiet
+    ``allow_spinning``: onnxruntime's worker threads busy-wait between operators (onnxruntime's own default;
+    off here, see ``DEFAULT_ALLOW_SPINNING``). On a quiet
     box that gives the lowest latency; on a box whose cores are shared with other work, turning it off
     gives the reader and tracker threads the CPU back (measured here on a loaded 2-core VM: mean per-frame
     overhead 1.9-2.1 ms instead of 3.1 ms, but a slower median ``session.run``).
@@ -40,7 +48,10 @@ def session_options(
 
 
 def load_session(
-    model_path: Path, intra_op_threads: int = 2, inter_op_threads: int = 1, allow_spinning: bool = True
+    model_path: Path,
+    intra_op_threads: int = 2,
+    inter_op_threads: int = 1,
+    allow_spinning: bool = DEFAULT_ALLOW_SPINNING,
 ) -> ort.InferenceSession:
     """Verify ``model_path`` against the models table (a derived model, e.g. the int8 OSNet: against the
     sidecar written when it was built), then open it on the CPU.

@@ -6,26 +6,21 @@ CSV download; an empty range says so. The config API runs as a process reading I
 from __future__ import annotations
 
 import asyncio
-import os
-import subprocess
-import sys
 import uuid
 from collections.abc import Iterator
 
 import httpx
 import pytest
 from campus_ingest.adapters.influx import InfluxSettings, V1Sink
-from campus_shared.paths import REPO_ROOT
 from playwright.sync_api import Browser, Page
 
-from tests.support.browser import SCREENSHOTS, stop
+from tests.support.browser import SCREENSHOTS
+from tests.support.config_api_process import api_env, config_api
 from tests.support.history_fixture import LINES, ZONE
-from tests.support.ready import http_ok
 from tests.support.servers import InfluxDB1, Mosquitto, OidcProvider, Redis, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.integration]
 
-START_TIMEOUT_S = 60.0
 WAIT_MS = 45_000
 VIEWER = ("viewer", "viewer-password")
 
@@ -58,48 +53,29 @@ def api(
 ) -> Iterator[str]:
     tmp = tmp_path_factory.mktemp("history-browser")
     port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("CAMPUS_")} | {
-        "CAMPUS_CONFIG_API_INSTANCE": "browser-history",
-        "CAMPUS_CONFIG_API_HTTP_PORT": str(port),
-        "CAMPUS_CONFIG_API_DATABASE_URL": f"sqlite+aiosqlite:///{tmp / 'config.db'}",
-        "CAMPUS_CONFIG_API_REDIS_URL": redis_server.url(0),
-        "CAMPUS_CONFIG_API_REDIS_PREFIX": f"bh{port}",
-        "CAMPUS_CONFIG_API_MQTT__PORT": str(mosquitto.port),
-        "CAMPUS_CONFIG_API_MQTT__TOPIC_ROOT": f"t-bh{uuid.uuid4().hex[:8]}/campus/v1",
-        "CAMPUS_CONFIG_API_OIDC__ISSUER": oidc.issuer,
-        "CAMPUS_CONFIG_API_OIDC__AUDIENCE": oidc.audience,
-        "CAMPUS_CONFIG_API_HISTORY__URL": influxdb1.url,
-        "CAMPUS_CONFIG_API_HISTORY__DATABASE": history_db,
-        "CAMPUS_CONFIG_API_HISTORY__TIMEZONE": ZONE,
-    }
-    log = tmp / "api.log"
-    base = f"http://127.0.0.1:{port}"
-    with log.open("wb") as out:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "campus_config_api"],
-            env=env,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            cwd=REPO_ROOT,
+    env = api_env(
+        instance="browser-history",
+        port=port,
+        database=tmp / "config.db",
+        redis=redis_server,
+        redis_prefix=f"bh{port}",
+        mosquitto=mosquitto,
+        topic_root=f"t-bh{uuid.uuid4().hex[:8]}/campus/v1",
+        oidc=oidc,
+        CAMPUS_CONFIG_API_HISTORY__URL=influxdb1.url,
+        CAMPUS_CONFIG_API_HISTORY__DATABASE=history_db,
+        CAMPUS_CONFIG_API_HISTORY__TIMEZONE=ZONE,
+    )
+    with config_api(env, tmp / "api.log") as proc:
+        # the roll-ups are tagged with line ids; the chart shows the names of the lines that still exist
+        gate = {"id": "gate", "name": "Main gate", "start": [0.0, 0.5], "end": [1.0, 0.5]}
+        r = httpx.post(
+            f"{proc.base}/api/v1/cameras",
+            json={"camera_id": "cam1", "name": "North", "area": "north", "lines": [gate]},
+            headers={"Authorization": f"Bearer {oidc.token('campus-admin')}"},
         )
-
-        def running() -> None:
-            if proc.poll() is not None:
-                pytest.fail(f"the config API ended ({proc.returncode}):\n{log.read_text()[-3000:]}")
-
-        try:
-            http_ok(f"{base}/healthz", timeout_s=START_TIMEOUT_S, alive=running, what="the config API")
-            # the roll-ups are tagged with line ids; the chart shows the names of the lines that still exist
-            gate = {"id": "gate", "name": "Main gate", "start": [0.0, 0.5], "end": [1.0, 0.5]}
-            r = httpx.post(
-                f"{base}/api/v1/cameras",
-                json={"camera_id": "cam1", "name": "North", "area": "north", "lines": [gate]},
-                headers={"Authorization": f"Bearer {oidc.token('campus-admin')}"},
-            )
-            assert r.status_code == 201, r.text
-            yield base
-        finally:
-            stop(proc)
+        assert r.status_code == 201, r.text
+        yield proc.base
 
 
 def _sign_in(page: Page, base: str, user: tuple[str, str]) -> None:

@@ -12,10 +12,7 @@ process and an OIDC provider whose access tokens last 30 s (a setting of the tes
 from __future__ import annotations
 
 import datetime as dt
-import os
 import re
-import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Iterator
@@ -26,21 +23,19 @@ import httpx
 import numpy as np
 import pytest
 from campus_shared.codec import encode
-from campus_shared.paths import REPO_ROOT
 from campus_shared.schemas.v1 import OccupancyMessage, ZoneOccupancy
 from campus_shared.topics import TopicTree
 from paho.mqtt import publish
 from playwright.sync_api import Browser, FloatRect, Page
 
-from tests.support.browser import SCREENSHOTS, stop
-from tests.support.ready import http_ok
+from tests.support.browser import SCREENSHOTS
+from tests.support.config_api_process import api_env, config_api
 from tests.support.servers import Mosquitto, OidcProvider, Redis, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.integration]
 
 #: Access token lifetime of this file's provider (Keycloak's default is 300 s).
 TOKEN_TTL_S = 30
-START_TIMEOUT_S = 60.0
 WAIT_MS = 45_000
 ADMIN = ("admin", "admin-password")
 ZONE_CAPACITY = 2
@@ -73,69 +68,50 @@ def api(
     """The config API with the web app (``python -m campus_config_api``) and one camera; its base URL."""
     tmp = tmp_path_factory.mktemp("webapp-session")
     port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("CAMPUS_")} | {
-        "CAMPUS_CONFIG_API_INSTANCE": "browser-session",
-        "CAMPUS_CONFIG_API_HTTP_PORT": str(port),
-        "CAMPUS_CONFIG_API_DATABASE_URL": f"sqlite+aiosqlite:///{tmp / 'config.db'}",
-        "CAMPUS_CONFIG_API_REDIS_URL": redis_server.url(0),
-        "CAMPUS_CONFIG_API_REDIS_PREFIX": f"bs{port}",
-        "CAMPUS_CONFIG_API_MQTT__PORT": str(mosquitto.port),
-        "CAMPUS_CONFIG_API_MQTT__TOPIC_ROOT": topic_root,
-        "CAMPUS_CONFIG_API_OIDC__ISSUER": short_oidc.issuer,
-        "CAMPUS_CONFIG_API_OIDC__AUDIENCE": short_oidc.audience,
-        "CAMPUS_CONFIG_API_COMMAND_WAIT_S": "1",
+    env = api_env(
+        instance="browser-session",
+        port=port,
+        database=tmp / "config.db",
+        redis=redis_server,
+        redis_prefix=f"bs{port}",
+        mosquitto=mosquitto,
+        topic_root=topic_root,
+        oidc=short_oidc,
+        CAMPUS_CONFIG_API_COMMAND_WAIT_S="1",
         # no clock-skew leeway: an expired token is refused at once, so only a renewed one keeps working
-        "CAMPUS_CONFIG_API_OIDC__LEEWAY_S": "0",
-    }
-    log = tmp / "api.log"
-    base = f"http://127.0.0.1:{port}"
-    with log.open("wb") as out:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "campus_config_api"],
-            env=env,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            cwd=REPO_ROOT,
-        )
-
-        def running() -> None:
-            if proc.poll() is not None:
-                pytest.fail(f"the config API ended ({proc.returncode}):\n{log.read_text()[-3000:]}")
-
-        try:
-            http_ok(f"{base}/healthz", timeout_s=START_TIMEOUT_S, alive=running, what="the config API")
-            token = short_oidc.token("campus-admin")
-            camera = {
-                "camera_id": "cam1",
-                "name": "Session test cam1",
-                "area": "test plaza",
-                "source": "pets09_s2l1/vtest.avi",  # under the media folder; the box's setting opens it
-                "frame_size_px": [768, 576],
-                "lines": [{"name": "gate", "start": [0.5, 0.1], "end": [0.5, 0.9]}],
-                "zones": [
-                    {
-                        "name": "plaza",
-                        "polygon": [[0.2, 0.2], [0.8, 0.2], [0.8, 0.8], [0.2, 0.8]],
-                        "capacity": ZONE_CAPACITY,
-                    }
+        CAMPUS_CONFIG_API_OIDC__LEEWAY_S="0",
+    )
+    with config_api(env, tmp / "api.log") as proc:
+        token = short_oidc.token("campus-admin")
+        camera = {
+            "camera_id": "cam1",
+            "name": "Session test cam1",
+            "area": "test plaza",
+            "source": "pets09_s2l1/vtest.avi",  # under the media folder; the box's setting opens it
+            "frame_size_px": [768, 576],
+            "lines": [{"name": "gate", "start": [0.5, 0.1], "end": [0.5, 0.9]}],
+            "zones": [
+                {
+                    "name": "plaza",
+                    "polygon": [[0.2, 0.2], [0.8, 0.2], [0.8, 0.8], [0.2, 0.8]],
+                    "capacity": ZONE_CAPACITY,
+                }
+            ],
+            "map_calibration": {
+                "method": "homography",
+                "pairs": [
+                    {"image": [0.0, 0.0], "map_m": [0.0, 0.0]},
+                    {"image": [1.0, 0.0], "map_m": [30.0, 0.0]},
+                    {"image": [1.0, 1.0], "map_m": [30.0, 20.0]},
+                    {"image": [0.0, 1.0], "map_m": [0.0, 20.0]},
                 ],
-                "map_calibration": {
-                    "method": "homography",
-                    "pairs": [
-                        {"image": [0.0, 0.0], "map_m": [0.0, 0.0]},
-                        {"image": [1.0, 0.0], "map_m": [30.0, 0.0]},
-                        {"image": [1.0, 1.0], "map_m": [30.0, 20.0]},
-                        {"image": [0.0, 1.0], "map_m": [0.0, 20.0]},
-                    ],
-                },
-            }
-            r = httpx.post(
-                f"{base}/api/v1/cameras", json=camera, headers={"Authorization": f"Bearer {token}"}
-            )
-            assert r.status_code == 201, r.text
-            yield base
-        finally:
-            stop(proc)
+            },
+        }
+        r = httpx.post(
+            f"{proc.base}/api/v1/cameras", json=camera, headers={"Authorization": f"Bearer {token}"}
+        )
+        assert r.status_code == 201, r.text
+        yield proc.base
 
 
 def _shot(page: Page, name: str) -> None:

@@ -6,10 +6,6 @@ process (``python -m campus_config_api``)."""
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
 import uuid
 from collections.abc import Iterator
 from typing import Any
@@ -24,7 +20,7 @@ from schemathesis.checks import (
     status_code_conformance,
 )
 
-from tests.support.ready import http_ok
+from tests.support.config_api_process import api_env, config_api
 from tests.support.servers import InfluxDB1, Mosquitto, OidcProvider, Redis, free_port
 
 pytestmark = pytest.mark.integration
@@ -37,7 +33,6 @@ CHECKS = [
     response_schema_conformance,
 ]
 START_TIMEOUT_S = 30.0
-STOP_TIMEOUT_S = 15.0
 #: Waits for a detector that does not exist here; its 504 is the correct answer, not a server fault.
 EXCLUDED = [("POST", "/api/v1/cameras/{camera_id}/snapshot")]
 
@@ -53,50 +48,26 @@ def api_process(
     port = free_port()
     history_db = f"st_{uuid.uuid4().hex[:8]}"
     influxdb1.create_database(history_db)  # the history endpoints read a real (empty) InfluxDB
-    db = tmp_path_factory.mktemp("schemathesis") / "config.db"
-    env = {k: v for k, v in os.environ.items() if not k.startswith("CAMPUS_")}
-    env.update(
-        CAMPUS_CONFIG_API_INSTANCE="schemathesis",
-        CAMPUS_CONFIG_API_DATABASE_URL=f"sqlite+aiosqlite:///{db}",
-        CAMPUS_CONFIG_API_REDIS_URL=redis_server.url(0),
-        CAMPUS_CONFIG_API_REDIS_PREFIX=f"st{uuid.uuid4().hex[:6]}",
-        CAMPUS_CONFIG_API_HTTP_PORT=str(port),
-        CAMPUS_CONFIG_API_MQTT__PORT=str(mosquitto.port),
-        CAMPUS_CONFIG_API_MQTT__TOPIC_ROOT=f"t-{uuid.uuid4().hex[:8]}/campus/v1",
-        CAMPUS_CONFIG_API_OIDC__ISSUER=oidc.issuer,
-        CAMPUS_CONFIG_API_OIDC__AUDIENCE=oidc.audience,
+    tmp = tmp_path_factory.mktemp("schemathesis")
+    env = api_env(
+        instance="schemathesis",
+        port=port,
+        database=tmp / "config.db",
+        redis=redis_server,
+        redis_prefix=f"st{uuid.uuid4().hex[:6]}",
+        mosquitto=mosquitto,
+        topic_root=f"t-{uuid.uuid4().hex[:8]}/campus/v1",
+        oidc=oidc,
         CAMPUS_CONFIG_API_COMMAND_WAIT_S="0.5",
         CAMPUS_CONFIG_API_LOG_LEVEL="WARNING",
         CAMPUS_CONFIG_API_HISTORY__URL=influxdb1.url,
         CAMPUS_CONFIG_API_HISTORY__DATABASE=history_db,
     )
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "campus_config_api"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+    with config_api(env, tmp / "api.log", start_timeout_s=START_TIMEOUT_S) as api:
+        yield api.base
+    assert api.exit_code == 0, (
+        f"the config service exited with {api.exit_code} on SIGTERM:\n{api.log.read_text()[-2000:]}"
     )
-    base = f"http://127.0.0.1:{port}"
-
-    def running() -> None:
-        if proc.poll() is not None:
-            err = proc.stderr.read().decode() if proc.stderr else ""
-            pytest.fail(f"the config service exited with {proc.returncode}: {err[-2000:]}")
-
-    try:
-        http_ok(f"{base}/healthz", timeout_s=START_TIMEOUT_S, alive=running, what="the config service")
-        yield base
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            code = proc.wait(STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            code = -1
-        if proc.stderr is not None:
-            proc.stderr.close()
-    assert code == 0, f"the config service exited with {code} on SIGTERM"
 
 
 def test_no_server_errors(api_process: str, oidc: OidcProvider) -> None:

@@ -11,8 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import uuid
-from collections.abc import Callable, Iterator
-from pathlib import Path
+from collections.abc import Callable
 
 import pytest
 from campus_shared.mqtt import MqttBus, MqttSettings
@@ -30,13 +29,6 @@ FRAMES_BEFORE, FRAMES_AFTER = 60, 60
 PAIR_EVERY_FRAMES = 10
 #: Empty frames at the end, so every open track ends (the tracker is frame-driven).
 FLUSH_FRAMES = 80
-
-
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    procs = Processes(tmp_path)
-    yield procs
-    procs.stop_all()
 
 
 def contiguous(seqs: list[int]) -> bool:

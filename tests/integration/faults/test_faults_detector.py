@@ -9,7 +9,7 @@ from __future__ import annotations
 import asyncio
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -29,26 +29,6 @@ CAMERA = "cam1"
 #: Seconds after which a stream without frames must be reported on the detector's status (or reopened).
 #: OpenCV's own FFmpeg read timeout is 30 s, so only a detector that watches its stream meets this.
 STALL_REPORT_S = 10.0
-
-
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    procs = Processes(tmp_path)
-    yield procs
-    procs.stop_all()
-
-
-@pytest.fixture
-def camera_factory() -> Iterator[Callable[[list[StreamPlan]], MjpegCamera]]:
-    cameras: list[MjpegCamera] = []
-
-    def make(plans: list[StreamPlan]) -> MjpegCamera:
-        cameras.append(MjpegCamera(plans))
-        return cameras[-1]
-
-    yield make
-    for camera in cameras:
-        camera.close()
 
 
 def detector_env(broker: Mosquitto, root: str, instance: str, source: str, **extra: str) -> dict[str, str]:

@@ -10,8 +10,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import uuid
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from campus_shared.mqtt import MqttBus, MqttSettings
@@ -30,13 +28,6 @@ CAMERA = "cam1"
 CLIP = default_data_dir() / "pets09_s2l1" / "vtest.avi"
 #: Frames the tracker tracks from the first run before the detector is killed.
 FIRST_RUN_FRAMES = 30
-
-
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    procs = Processes(tmp_path)
-    yield procs
-    procs.stop_all()
 
 
 async def _collect(

@@ -15,8 +15,7 @@ import contextlib
 import os
 import signal
 import uuid
-from collections.abc import Callable, Iterator
-from pathlib import Path
+from collections.abc import Callable
 
 import pytest
 from campus_shared.mqtt import MqttBus, MqttSettings
@@ -45,13 +44,6 @@ PAIRS_BACKLOG = 15
 LONE_EXITS = 3
 #: Seconds the restarted reid gets to answer every entry.
 ANSWER_S = 45.0
-
-
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    procs = Processes(tmp_path)
-    yield procs
-    procs.stop_all()
 
 
 def _answered(seen: Observed, tracks: range) -> bool:

@@ -16,7 +16,7 @@ import sys
 import textwrap
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -64,26 +64,6 @@ STUCK_SERVICE = textwrap.dedent(
     sys.exit(service_main("stuck", "a service stuck in a thread", Settings, lambda s: Stuck(), argv=[]))
     """
 )
-
-
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    procs = Processes(tmp_path)
-    yield procs
-    procs.stop_all()
-
-
-@pytest.fixture
-def camera_factory() -> Iterator[Callable[[list[StreamPlan]], MjpegCamera]]:
-    cameras: list[MjpegCamera] = []
-
-    def make(plans: list[StreamPlan]) -> MjpegCamera:
-        cameras.append(MjpegCamera(plans))
-        return cameras[-1]
-
-    yield make
-    for camera in cameras:
-        camera.close()
 
 
 def start_script(code: str, env: dict[str, str], log_path: Path) -> subprocess.Popen[bytes]:

@@ -11,7 +11,6 @@ import asyncio
 import contextlib
 import datetime as dt
 import uuid
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -42,13 +41,6 @@ COMPOSE_FILE = Path(__file__).resolve().parents[3] / "deploy" / "compose" / "cam
 PAIRS_WHILE_DOWN = 3
 #: Seconds the restarted reid gets to answer the entries that waited for it.
 ANSWER_S = 15.0
-
-
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    procs = Processes(tmp_path)
-    yield procs
-    procs.stop_all()
 
 
 async def kill_and_see_last_will(obs: Observer, proc: ServiceProcess) -> dt.datetime:

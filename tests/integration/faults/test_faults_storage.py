@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
@@ -45,13 +45,6 @@ class StartServer(Protocol):
 API = "/api/v1"
 #: Seconds an outage lasts in these tests (long enough for every service to notice).
 OUTAGE_S = 3.0
-
-
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    procs = Processes(tmp_path)
-    yield procs
-    procs.stop_all()
 
 
 def start_reid(processes: Processes, broker: Mosquitto, root: str, redis_url: str) -> ServiceProcess:

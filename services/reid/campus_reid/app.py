@@ -96,6 +96,8 @@ class _Stats:
     lease_lapsed: int = 0
     #: exits whose identity another live track held (the exit is stored; its track does not hold it)
     lease_exit_conflicts: int = 0
+    #: entries of a track already waiting for an identity (an entry retry): they claimed nothing
+    lease_queued: int = 0
     rate_limited: Counter[str] = field(default_factory=Counter)
     too_large: Counter[str] = field(default_factory=Counter)
     over_cap: Counter[str] = field(default_factory=Counter)
@@ -171,6 +173,7 @@ class ReidService:
                 "lease_granted_late": float(s.lease_granted_late),
                 "lease_lapsed": float(s.lease_lapsed),
                 "lease_exit_conflicts": float(s.lease_exit_conflicts),
+                "lease_queued": float(s.lease_queued),
                 "handoffs_rate_limited": float(s.rate_limited.total()),
                 "handoffs_too_large": float(s.too_large.total()),
                 "exits_over_cap": float(s.over_cap.total()),
@@ -377,6 +380,11 @@ class ReidService:
                     entry.entry_id, WAITING_DECISION + outcome.waiter.global_id, self.settings.decision_ttl_s
                 )
                 log.debug("entry %s waits for %s (held elsewhere)", msg.message_id, outcome.waiter.global_id)
+                return
+            if outcome.lease == "queued":  # its track already waits for an identity: that claim stands
+                self.stats.lease_queued += 1
+                await store.put_decision(entry.entry_id, WAITING_DECISION, self.settings.decision_ttl_s)
+                log.debug("entry %s: its track already waits for an identity", msg.message_id)
                 return
             holder = entry.holder or track_uid(entry.camera_id, entry.track_id, None)
             revision = await store.next_revision(holder, self.settings.decision_ttl_s)

@@ -28,6 +28,8 @@ from campus_reid.core.travel import TravelWindows
 
 #: Claims tried per entry before giving up (each lost race removes one candidate).
 MAX_CLAIM_ATTEMPTS = 3
+#: The decision reason of an entry whose track already waits for an identity (it claimed nothing).
+QUEUED = "queued"
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -170,10 +172,12 @@ async def match_entry_leased(
     """Decide which exit ``entry`` continues, claim it and take its identity, or wait for the identity
     while another live track holds it (``EntryOutcome.lease`` is ``waiting``; ``waiter`` is what
     ``end_track`` hands back when it is granted). ``windows``: as ``match_entry``'s (a claimed match
-    teaches them, granted at once or waiting)."""
+    teaches them, granted at once or waiting). While the entering track already waits for an identity (an
+    earlier entry of it claimed an exit held elsewhere), the entry claims nothing: ``lease`` is ``queued``
+    and the decision's reason ``queued`` (``lease.may_claim``)."""
     taken: list[tuple[ClaimOutcome, Waiter]] = []
 
-    async def claim(key: LineKey, won: CandidateScore) -> bool:
+    async def claim(key: LineKey, won: CandidateScore) -> bool | None:
         waiter = Waiter(
             entry_id=entry.entry_id,
             holder=entry.holder or f"{entry.camera_id}-{entry.track_id}",
@@ -193,10 +197,14 @@ async def match_entry_leased(
         )
         if outcome == "lost":
             return False
+        if outcome == "queued":
+            return None
         taken.append((outcome, waiter))
         return True
 
     decision = await _match(store, entry, rule, claim, windows)
+    if decision.reason == QUEUED:
+        return EntryOutcome(decision, "queued")
     if decision.matched is None or not taken:
         return EntryOutcome(decision)
     return EntryOutcome(decision, *taken[-1])
@@ -213,7 +221,7 @@ async def _match(
     store: GalleryStore,
     entry: EntryRequest,
     rule: MatchRule,
-    claim: Callable[[LineKey, CandidateScore], Awaitable[bool]],
+    claim: Callable[[LineKey, CandidateScore], Awaitable[bool | None]],
     windows: TravelWindows | None = None,
     held: frozenset[str] = frozenset(),
 ) -> MatchDecision:
@@ -233,7 +241,10 @@ async def _match(
             (k for k in entry.associated if (k.camera_id, k.line) == _camera_line(cands, won.exit_id)),
             None,
         )
-        if key is not None and await claim(key, won):
+        claimed = False if key is None else await claim(key, won)
+        if claimed is None:  # it took nothing, and no other exit may be tried (``lease.may_claim``)
+            return replace(decision, matched=None, reason=QUEUED)
+        if claimed:
             if windows is not None:
                 windows.observe(entry.camera_id, entry.line, decision)
             return decision

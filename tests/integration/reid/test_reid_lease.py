@@ -126,6 +126,31 @@ async def test_a_lapsed_lease_is_granted_by_the_sweep(
     assert await a.holder_of("west-1-1") == "east-7-1"
 
 
+async def test_a_waiting_track_claims_nothing_until_granted(
+    two_stores: tuple[RedisGalleryStore, RedisGalleryStore],
+) -> None:
+    """A track waiting for an identity (on one replica) claims no second exit (its entry retry, on the
+    other replica): ``queued``, and the exit stays for another entry; once granted it may claim again."""
+    a, b = two_stores
+    k1, x1 = _exit("x-wait-1", "west-1-1", "edge")
+    k2, x2 = _exit("x-wait-2", "west-2-1", "edge")
+    k3, x3 = _exit("x-wait-3", "west-3-1", "edge")
+    for key, gallery in ((k1, x1), (k2, x2), (k3, x3)):
+        await a.put_exit(key, gallery)
+    assert await a.hold("west-1-1", "west-1-1", 30.0, 0.0)
+    assert await a.claim_identity(k1, x1.exit_id, _waiter("e1", 7, "west-1-1", x1.exit_id), False, 0.0) == (
+        "waiting"
+    )
+    retry = _waiter("e1-retry", 7, "west-2-1", x2.exit_id)
+    assert await b.claim_identity(k2, x2.exit_id, retry, False, 0.0) == "queued"
+    other = _waiter("e2", 8, "west-2-1", x2.exit_id)
+    assert await b.claim_identity(k2, x2.exit_id, other, False, 0.0) == "granted"  # the exit was still there
+    (granted,) = await b.end_track("west-1-1", "west-1-1", 60.0, 0.0)
+    assert (granted.track_id, await a.holder_of("west-1-1")) == (7, "east-7-1")
+    later = _waiter("e1-later", 7, "west-3-1", x3.exit_id)  # granted: no longer waiting (waitfor is stale)
+    assert await a.claim_identity(k3, x3.exit_id, later, False, 0.0) == "granted"
+
+
 def _with_uid(msg: HandoffMessage) -> HandoffMessage:
     return msg.model_copy(update={"track_uid": f"{msg.camera_id}-{msg.track_id}-1"})
 

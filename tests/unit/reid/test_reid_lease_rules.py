@@ -36,6 +36,32 @@ def test_the_lease_rules() -> None:
     assert lease.releases("a", "a")
     assert not lease.releases("b", "a")
     assert not lease.releases(None, "a")
+    assert lease.may_claim(None)
+    assert not lease.may_claim("west-1-1")  # the track waits for an identity already
+
+
+async def test_a_waiting_track_claims_no_second_exit() -> None:
+    """An entry retry of a track that waits for an identity claims nothing (``lease.may_claim``): the other
+    person's exit stays free for that person's own entry, and the track gets the identity it waited for."""
+    svc, store, ctx = _svc(), MemoryGalleryStore(), FakeContext()
+    anyctx: Any = ctx
+    await svc.handle(anyctx, store, handoff("exit", "west", 1, person(1), 0.0, uid=True))
+    await svc.handle(anyctx, store, handoff("entry", "east", 7, person(1), 3.0, uid=True))  # waits
+    assert store.waiting_for("east-7-1") == "west-1-1"
+    await svc.handle(anyctx, store, handoff("exit", "west", 2, person(2), 4.0, uid=True))
+    await svc.handle(anyctx, store, ended("west", 2, 4.5))
+    retry = handoff("entry", "east", 7, person(2), 5.0, uid=True)  # newer samples, like person 2
+    await svc.handle(anyctx, store, retry)
+    assert ctx.bus.identities == []
+    assert (svc.stats.lease_queued, svc.stats.lease_conflicts) == (1, 1)
+    await svc.handle(anyctx, store, retry)  # redelivered: still nothing
+    assert ctx.bus.identities == []
+    await svc.handle(anyctx, store, handoff("entry", "east", 8, person(2), 6.0, uid=True))
+    (second,) = ctx.bus.identities
+    assert (second.track_id, second.global_id) == (8, "west-2-1")  # person 2's exit was still there
+    await svc.handle(anyctx, store, ended("west", 1, 7.0))
+    assert [(i.track_id, i.global_id) for i in ctx.bus.identities] == [(8, "west-2-1"), (7, "west-1-1")]
+    assert store.waiting_for("east-7-1") is None  # granted: it waits no more
 
 
 def test_lease_ttl_is_the_track_buffer_plus_the_hold() -> None:

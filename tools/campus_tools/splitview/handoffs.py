@@ -53,6 +53,8 @@ class Counters:
     ends: int = 0
     #: entries that matched an identity still held by a live track (they waited), and how they ended up
     lease_waits: int = 0
+    #: entries of a track already waiting for an identity (retries): they claimed nothing
+    lease_queued: int = 0
     lease_granted_late: int = 0
     lease_lapsed: int = 0
     #: ``"<camera>-<track>"`` -> the true person the track covers most (filled by ``score``).
@@ -208,6 +210,8 @@ async def _send_entry(
     if outcome.lease == "waiting":
         counters.lease_waits += 1
         record["reason"] = "waiting"
+    elif outcome.lease == "queued":
+        counters.lease_queued += 1
     counters.decisions.append(record)
     if decision.matched is not None and outcome.lease == "granted":
         won = decision.matched

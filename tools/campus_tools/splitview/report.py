@@ -218,6 +218,7 @@ def write_outputs(
     body = {
         **{k: getattr(report, k) for k in report.__dataclass_fields__},
         "lease_waits": counters.lease_waits,
+        "lease_queued": counters.lease_queued,
         "lease_granted_late": counters.lease_granted_late,
         "lease_lapsed": counters.lease_lapsed,
         "matches": counters.judged,

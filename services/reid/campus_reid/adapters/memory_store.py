@@ -127,10 +127,13 @@ class MemoryGalleryStore:
     async def claim_identity(
         self, key: LineKey, exit_id: str, waiter: Waiter, overlapping: bool, now_s: float, hold: bool = True
     ) -> ClaimOutcome:
-        """Claim the exit, then take its identity or wait for it (``lease.claim_outcome``)."""
+        """Claim the exit, then take its identity or wait for it (``lease.claim_outcome``); nothing while
+        the entering track already waits for an identity (``lease.may_claim``)."""
+        gid, me = waiter.global_id, waiter.holder
+        if not lease.may_claim(self.waiting_for(me)):
+            return "queued"
         if not await self.claim(key, exit_id):
             return "lost"
-        gid, me = waiter.global_id, waiter.holder
         ended = self._is_ended(me, now_s)
         outcome = lease.claim_outcome(self._holder(gid, now_s), me, ended, overlapping)
         if outcome == "waiting":
@@ -177,6 +180,10 @@ class MemoryGalleryStore:
         """Revisions count up per track (kept for the process's life)."""
         self._revisions[holder] = self._revisions.get(holder, 0) + 1
         return self._revisions[holder]
+
+    def waiting_for(self, holder: str) -> str | None:
+        """The identity a track waits for, if any."""
+        return next((gid for gid, queue in self._waiting.items() if holder in queue), None)
 
     def holder_of(self, global_id: str, now_s: float) -> str | None:
         """Who holds an identity now (for tests and the split-view report)."""

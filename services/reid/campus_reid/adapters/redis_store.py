@@ -103,8 +103,12 @@ redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
 return 1
 """
 # KEYS: exit, line index, gone, lease, ended(me), waiting, waitset, waitfor(me)
-# ARGV: exit id, me, lease ttl ms, waiter json, global id, overlapping ('1' / '0'), hold ('1' / '0')
+# ARGV: exit id, me, lease ttl ms, waiter json, global id, overlapping ('1' / '0'), hold ('1' / '0'),
+# the waiting hashes' key prefix (a track still queued in the hash of the identity it waits for claims
+# nothing: lease.may_claim; a grant leaves waitfor behind, so the hash is what says it still waits)
 _CLAIM_IDENTITY_LUA = """
+local waits = redis.call('GET', KEYS[8])
+if waits and redis.call('HEXISTS', ARGV[8] .. waits, ARGV[2]) == 1 then return 'queued' end
 local ttl = redis.call('PTTL', KEYS[1])
 local won = redis.call('DEL', KEYS[1])
 redis.call('HDEL', KEYS[2], ARGV[1])
@@ -454,7 +458,8 @@ class RedisGalleryStore:
     async def claim_identity(
         self, key: LineKey, exit_id: str, waiter: Waiter, overlapping: bool, now_s: float, hold: bool = True
     ) -> ClaimOutcome:
-        """Claim the exit and take its identity, or queue the entry as its waiter (one script)."""
+        """Claim the exit and take its identity, or queue the entry as its waiter (one script); nothing
+        while the entering track already waits for an identity (``queued``)."""
         gid, me = waiter.global_id, waiter.holder
         keys = [
             self._exit_key(exit_id),
@@ -474,13 +479,14 @@ class RedisGalleryStore:
             gid,
             "1" if overlapping else "0",
             "1" if hold else "0",
+            self._waiting_key(""),
         ]
         try:
             raw = await self._claim_identity(keys=keys, args=args)
         except RedisError as exc:
             raise StoreError(f"cannot claim exit {exit_id}: {exc}") from exc
         outcome = bytes(raw).decode()
-        if outcome not in ("granted", "waiting", "lost"):
+        if outcome not in ("granted", "waiting", "lost", "queued"):
             raise StoreError(f"claim of exit {exit_id} answered {outcome!r}")
         return outcome  # type: ignore[return-value]  # checked just above
 

@@ -29,8 +29,10 @@ from dataclasses import asdict, dataclass
 from typing import Literal
 
 #: Entry outcomes of the claim: ``granted`` (the identity is the entry's now), ``waiting`` (the exit is
-#: the entry's, the identity still held by another live track), ``lost`` (another entry claimed the exit).
-ClaimOutcome = Literal["granted", "waiting", "lost"]
+#: the entry's, the identity still held by another live track), ``lost`` (another entry claimed the exit),
+#: ``queued`` (the entering track already waits for an identity an earlier entry of it claimed: nothing
+#: claimed, the earlier claim stands).
+ClaimOutcome = Literal["granted", "waiting", "lost", "queued"]
 #: Default time a track may stay live after it left through a handoff line before its lease lapses
 #: without an ``end`` (``ReidSettings.lease_hold_s``), seconds: the walk from the line to the frame's edge.
 DEFAULT_LEASE_HOLD_S = 30.0
@@ -55,6 +57,14 @@ def track_uid(camera_id: str, track_id: int, uid: str | None) -> str:
 def may_hold(holder: str | None, me: str, me_ended: bool) -> bool:
     """Whether an exiting track ``me`` becomes (or stays) the holder of its identity."""
     return not me_ended and (holder is None or holder == me)
+
+
+def may_claim(waiting_for: str | None) -> bool:
+    """Whether an entry of a track may claim an exit: not while the track waits for an identity
+    (``waiting_for``: the one an earlier entry of it waits for, if any). A retry of a waiting entry would
+    otherwise claim a second exit, of another person, and the track would end up with whichever identity
+    came first."""
+    return waiting_for is None
 
 
 def claim_outcome(holder: str | None, me: str, me_ended: bool, overlapping: bool) -> ClaimOutcome:

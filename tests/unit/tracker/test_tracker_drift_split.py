@@ -1,6 +1,6 @@
 """The identity split on appearance drift (a track whose box moved onto another person gets a fresh
-identity: ``campus_tracker.core.drift`` and the planner's use of it), and the exit of a track that ends past
-the handoff line without crossing it."""
+identity: ``campus_tracker.core.drift`` and the planner's use of it), the exit of a track that ends past
+the handoff line without crossing it, and the entry of a track first seen past the line."""
 
 from __future__ import annotations
 
@@ -203,7 +203,7 @@ def _past_line_run(frames: int, planner: HandoffPlanner, track: int = 4) -> list
 
 
 def test_a_track_that_ends_past_the_line_without_crossing_is_an_exit() -> None:
-    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0)
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0, born_entries=False)
     out = _past_line_run(6, planner)
     assert [r.kind for r in out] == ["exit", "end"]
     exit_ = out[0]
@@ -229,3 +229,58 @@ def test_a_track_that_crossed_is_not_handed_off_again_at_its_end() -> None:
         planner.step(float(t), crossing, bank, ids, sides={5: ("edge", 0.5)} if t >= 3 else {5: None})
     out = planner.step(6.0, [], bank, ids, ended_ids=[5], sides={})
     assert [r.kind for r in out] == ["end"]  # its exit went when it crossed
+
+
+# --- tracks first seen past the handoff line -----------------------------------------------------------
+
+
+def test_a_track_first_seen_past_the_line_is_an_entry_from_there() -> None:
+    """It came in from the far side and walked back without crossing: an entry from its first frame (its
+    first K samples) and, at its end, the exit of a track that ended past the line."""
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0)
+    out = _past_line_run(6, planner)
+    assert [r.kind for r in out] == ["entry", "exit", "end"]
+    entry, exit_ = out[0], out[1]
+    assert (entry.line, entry.t_s, entry.position_norm) == ("edge", 0.0, pytest.approx(0.4))
+    assert entry.embeddings.shape == (4, D)
+    assert np.allclose(entry.embeddings, _person(0, 6, 13)[:4])  # its first K
+    assert exit_.t_s == 5.0
+
+
+def _born_then_crossing(cross_at: int, frames: int = 8) -> list[HandoffRequest]:
+    """Track 6 first seen past the line at t = 0 that crosses it inward at ``cross_at``."""
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0)
+    ids = GlobalIds("west", 1)
+    bank = AppearanceBank(AppearanceConfig(samples_k=4))
+    out: list[HandoffRequest] = []
+    for t, v in enumerate(_person(0, frames, 15)):
+        if t != 1:  # one frame without a sample: the held entry is due at t = 4 (its 4th sample)
+            _feed(bank, float(t), 6, v)
+        crossing = [HandoffCrossing(6, "edge", False, float(t), 0.7)] if t == cross_at else []
+        out += planner.step(float(t), crossing, bank, ids, sides={6: ("edge", 0.5) if t < cross_at else None})
+    return out
+
+
+def test_a_crossing_after_the_entry_from_where_it_was_first_seen_sends_no_second_one() -> None:
+    out = _born_then_crossing(cross_at=6)
+    assert [(r.kind, r.t_s, r.position_norm) for r in out] == [("entry", 0.0, 0.5)]
+
+
+def test_a_crossing_while_that_entry_is_held_replaces_it() -> None:
+    out = _born_then_crossing(cross_at=2)
+    assert [(r.kind, r.t_s, r.position_norm) for r in out] == [("entry", 2.0, 0.7)]
+
+
+def test_a_fragment_first_seen_past_the_line_sends_no_entry() -> None:
+    """Two frames seen, then lost in the tracker's buffer until it ends: the time lost does not count."""
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0)
+    ids = GlobalIds("west", 1)
+    bank = AppearanceBank(AppearanceConfig(samples_k=4))
+    out: list[HandoffRequest] = []
+    for t, v in enumerate(_person(0, 2, 16)):
+        _feed(bank, float(t), 7, v)
+        out += planner.step(float(t), [], bank, ids, sides={7: ("edge", 0.5)})
+    for t in range(2, 6):
+        out += planner.step(float(t), [], bank, ids, sides={})
+    out += planner.step(6.0, [], bank, ids, ended_ids=[7], sides={})
+    assert out == []

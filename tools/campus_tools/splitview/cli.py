@@ -80,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
         "handed off as an exit when it ends, as the tracker does (default on)",
     )
     p.add_argument(
+        "--born-entries",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="a track first seen past the handoff line (it came in from the far side) is held as an entry "
+        "from its first frame, as the tracker does (default on)",
+    )
+    p.add_argument(
         "--appearance-weight",
         type=float,
         default=None,

@@ -40,6 +40,7 @@ async def run(args: argparse.Namespace) -> SplitReport:
     east = build_camera("east", "west", args.east_cols, height, False, fps, models, aw, rt, mba, veto, drift)
     east.shown = west.shown  # where each global id was last shown, over both views
     west.end_exits = east.end_exits = args.end_exits
+    west.planner.born_entries = east.planner.born_entries = args.born_entries
     embedder = Embedder(models / west.config.detector.embedding_model)
     w_cols, e_cols = args.west_cols, args.east_cols
     tag = f"{args.video.stem}-{w_cols.start}-{w_cols.end}-{e_cols.start}-{e_cols.end}"

@@ -26,6 +26,15 @@
   planner where each track is). As an entry waits for its K samples or ``entry_timeout_s``, such a track
   needs K samples or to have been past the line that long: a fragment (a person's track broken at the
   frame's edge, the person's other track exits too) would only make the next camera's entry ambiguous.
+- **First seen past the line**: a track first seen on the exit side of a handoff line (between the line and
+  the frame's edge: the person came in from the far side and the tracker first picked them up there) is
+  held as an entry from its first frame, as if it had crossed there (same wait and timeout; its first
+  frame's time and point along the line). A person who only looks in from the edge and walks back never
+  crosses the line inward, so before this they sent no entry at all and their short visit was never
+  linked. If the track then crosses the line inward while that entry is still held, the crossing's time
+  and point replace it; once it was sent, the crossing sends no second entry. A track that ends before it
+  had K samples or ``entry_timeout_s`` passed sends none: such a fragment (the person's track broken at the
+  frame's edge) would claim the exit that the person's own next track needs.
 - **End**: a track that took part in a handoff (it sent an exit or an entry) and ends is reported with an
   ``end`` request (no samples) after anything else due for it, so the reid service releases the global id
   it held (the identity lease: a global id is held by at most one live track at a time, docs/REID.md).
@@ -219,6 +228,8 @@ class _Pending:
     #: Samples the track had at the crossing, for a track coming back in after an exit (its entry is
     #: the samples taken from the crossing on); ``None`` for a first entry (the track's first K).
     samples_before: int | None = None
+    #: Held since the track's first frame, past the line (no crossing seen).
+    born: bool = False
 
 
 @dataclass(slots=True)
@@ -245,6 +256,8 @@ class HandoffPlanner:
         retry_min_new_samples: samples the track must have gained since its last entry before a retry.
         drift: the appearance drift check (``campus_tracker.core.drift``): a track whose new samples show
             another person gets a fresh identity there (``None``: off).
+        born_entries: a track first seen past a handoff line is held as an entry from there (see the module
+            doc; needs the ``sides`` of ``step``).
     """
 
     def __init__(
@@ -256,6 +269,7 @@ class HandoffPlanner:
         retry_after_s: float = DEFAULT_RETRY_AFTER_S,
         retry_min_new_samples: int = DEFAULT_RETRY_MIN_NEW_SAMPLES,
         drift: DriftConfig | None = None,
+        born_entries: bool = True,
     ) -> None:
         if samples_k < 1 or entry_timeout_s <= 0.0:
             raise TrackerInputError("samples_k must be >= 1 and entry_timeout_s > 0")
@@ -282,6 +296,11 @@ class HandoffPlanner:
         self._past: dict[int, tuple[str, float, float, float]] = {}
         #: Tracks that crossed a handoff line inward or outward in their current visit.
         self._crossed: set[int] = set()
+        self.born_entries = born_entries
+        #: Tracks seen so far (``sides``) and when each was last seen (to tell a track's first frame).
+        self._known: dict[int, float] = {}
+        #: Tracks first seen past a handoff line whose entry from there went out (none again at a crossing).
+        self._born_sent: set[int] = set()
 
     @classmethod
     def from_config(cls, config: CameraConfig) -> HandoffPlanner:
@@ -312,6 +331,10 @@ class HandoffPlanner:
         this frame's tracks are (``exit_sides``; without it no track is handed off as ended past the line)."""
         out: list[HandoffRequest] = self._check_drift(t_s, appearance, ids)
         for tid, side in (sides or {}).items():
+            first = tid not in self._known
+            self._known[tid] = t_s
+            if first and side is not None and self.born_entries and side[0] in self.associations:
+                self._pending[tid] = _Pending(side[0], t_s, side[1], born=True)
             if side is None:
                 self._past.pop(tid, None)
             else:
@@ -343,12 +366,15 @@ class HandoffPlanner:
                         )
                     )
             else:
+                if cr.track_id in self._born_sent and cr.track_id not in self._exited:
+                    continue  # its entry from where it was first seen went out: no second one
                 self._sent.pop(cr.track_id, None)
                 before = appearance.samples(cr.track_id) if cr.track_id in self._exited else None
                 self._pending[cr.track_id] = _Pending(cr.line, cr.t_s, cr.position_norm, before)
         ended = set(ended_ids)
         out += self._ended_past_line(ended, appearance, ids)
         self._exited -= ended
+        self._born_sent -= ended
         if self._drift is not None:
             self._drift.drop(ended)
             for tid in ended:
@@ -356,14 +382,21 @@ class HandoffPlanner:
         out += self._retries(t_s, appearance, ids, ended)
         for tid, p in list(self._pending.items()):
             n = appearance.samples(tid) - (p.samples_before or 0)
-            due = n >= self.samples_k or t_s - p.t_s >= self.entry_timeout_s or tid in ended
+            # a track first seen past the line counts the time it was seen (not its time lost in the buffer)
+            waited = (self._known.get(tid, t_s) if p.born else t_s) - p.t_s
+            due = n >= self.samples_k or waited >= self.entry_timeout_s or tid in ended
             if not due:
                 continue
+            if p.born and n < self.samples_k and waited < self.entry_timeout_s:
+                del self._pending[tid]  # it ended that soon: a fragment (as for exits of tracks ended past
+                continue  # the line), whose entry would claim the exit its person's own track needs
             if n <= 0:
                 if tid in ended:
                     del self._pending[tid]
                 continue  # keep waiting for a first sample
             del self._pending[tid]
+            if p.born:
+                self._born_sent.add(tid)
             if p.samples_before is None:
                 emb = appearance.first_samples(tid)
             else:  # back in after an exit: what it looks like now, not on its first visit
@@ -378,6 +411,8 @@ class HandoffPlanner:
                 self._sent[tid] = _Sent(
                     p.line, p.t_s, p.position_norm, t_s, appearance.samples(tid), self.entry_retries
                 )
+        for tid in ended:
+            self._known.pop(tid, None)
         for tid in sorted(ended & self._involved):
             self._involved.discard(tid)
             out.append(HandoffRequest("end", tid, ids.of(tid), "", (), t_s, np.zeros((0, 0), np.float32)))

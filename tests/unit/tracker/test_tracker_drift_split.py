@@ -237,7 +237,7 @@ def test_a_track_that_crossed_is_not_handed_off_again_at_its_end() -> None:
 def test_a_track_first_seen_past_the_line_is_an_entry_from_there() -> None:
     """It came in from the far side and walked back without crossing: an entry from its first frame (its
     first K samples) and, at its end, the exit of a track that ended past the line."""
-    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0)
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0, born_entries=True)
     out = _past_line_run(6, planner)
     assert [r.kind for r in out] == ["entry", "exit", "end"]
     entry, exit_ = out[0], out[1]
@@ -249,7 +249,7 @@ def test_a_track_first_seen_past_the_line_is_an_entry_from_there() -> None:
 
 def _born_then_crossing(cross_at: int, frames: int = 8) -> list[HandoffRequest]:
     """Track 6 first seen past the line at t = 0 that crosses it inward at ``cross_at``."""
-    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0)
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0, born_entries=True)
     ids = GlobalIds("west", 1)
     bank = AppearanceBank(AppearanceConfig(samples_k=4))
     out: list[HandoffRequest] = []
@@ -273,7 +273,7 @@ def test_a_crossing_while_that_entry_is_held_replaces_it() -> None:
 
 def test_a_fragment_first_seen_past_the_line_sends_no_entry() -> None:
     """Two frames seen, then lost in the tracker's buffer until it ends: the time lost does not count."""
-    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0)
+    planner = HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0, born_entries=True)
     ids = GlobalIds("west", 1)
     bank = AppearanceBank(AppearanceConfig(samples_k=4))
     out: list[HandoffRequest] = []
@@ -284,3 +284,8 @@ def test_a_fragment_first_seen_past_the_line_sends_no_entry() -> None:
         out += planner.step(float(t), [], bank, ids, sides={})
     out += planner.step(6.0, [], bank, ids, ended_ids=[7], sides={})
     assert out == []
+
+
+def test_entries_of_tracks_first_seen_past_the_line_are_off_by_default() -> None:
+    out = _past_line_run(6, HandoffPlanner({"edge": REF}, samples_k=4, entry_timeout_s=3.0))
+    assert [r.kind for r in out] == ["exit", "end"]

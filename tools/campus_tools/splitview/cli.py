@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from campus_reid.core.errors import ReidError
-from campus_tracker.core.handoff import DEFAULT_ENTRY_RETRIES
+from campus_tracker.core.handoff import DEFAULT_BORN_ENTRIES, DEFAULT_ENTRY_RETRIES
 
 from campus_tools.cli import add_version
 from campus_tools.splitview.family import geometries, markdown_table, parse_geometry, summarise
@@ -82,9 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--born-entries",
         action=argparse.BooleanOptionalAction,
-        default=True,
+        default=DEFAULT_BORN_ENTRIES,
         help="a track first seen past the handoff line (it came in from the far side) is held as an entry "
-        "from its first frame, as the tracker does (default on)",
+        f"from its first frame (HandoffPlanner(born_entries=...); default {DEFAULT_BORN_ENTRIES})",
     )
     p.add_argument(
         "--appearance-weight",

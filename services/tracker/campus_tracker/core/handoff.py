@@ -26,14 +26,14 @@
   planner where each track is). As an entry waits for its K samples or ``entry_timeout_s``, such a track
   needs K samples or to have been past the line that long: a fragment (a person's track broken at the
   frame's edge, the person's other track exits too) would only make the next camera's entry ambiguous.
-- **First seen past the line**: a track first seen on the exit side of a handoff line (between the line and
-  the frame's edge: the person came in from the far side and the tracker first picked them up there) is
-  held as an entry from its first frame, as if it had crossed there (same wait and timeout; its first
-  frame's time and point along the line). A person who only looks in from the edge and walks back never
-  crosses the line inward, so before this they sent no entry at all and their short visit was never
-  linked. If the track then crosses the line inward while that entry is still held, the crossing's time
-  and point replace it; once it was sent, the crossing sends no second entry. A track that ends before it
-  had K samples or ``entry_timeout_s`` passed sends none: such a fragment (the person's track broken at the
+- **First seen past the line** (``born_entries``, off by default): a track first seen on the exit side of
+  a handoff line (between the line and the frame's edge: the person came in from the far side and the
+  tracker first picked them up there) is held as an entry from its first frame, as if it had crossed there
+  (same wait and timeout; its first frame's time and point along the line). A person who only looks in
+  from the edge and walks back never crosses the line inward, so otherwise they send no entry at all. If
+  the track then crosses the line inward while that entry is still held, the crossing's time and point
+  replace it; once it was sent, the crossing sends no second entry. A track that ends before it had K
+  samples or ``entry_timeout_s`` passed sends none: such a fragment (the person's track broken at the
   frame's edge) would claim the exit that the person's own next track needs.
 - **End**: a track that took part in a handoff (it sent an exit or an entry) and ends is reported with an
   ``end`` request (no samples) after anything else due for it, so the reid service releases the global id
@@ -69,6 +69,12 @@ DEFAULT_ENTRY_TIMEOUT_S = 3.0
 #: tuning geometry's recall and cost it pair precision (docs/benchmarks/71_handoff.md), and a retry of an
 #: entry that waits for a held identity could claim a second exit; a deployment can turn it on per planner.
 DEFAULT_ENTRY_RETRIES = 0
+#: Default for entries of tracks first seen past a handoff line. Off: on the split view it raised one
+#: tuning geometry's handoff recall (0:300|400:768, 0.552 -> 0.621) and changed no other tuning score, but
+#: on the held-out geometries it made wrong handoffs (a person coming out from behind another one next to
+#: the line is first seen past it, and their first samples are of both): handoff precision 0.917 -> 0.846
+#: on 0:224|288:768, pair precision down on three of four (docs/benchmarks/71_handoff.md).
+DEFAULT_BORN_ENTRIES = False
 #: Default wait after an entry was sent before it is retried, seconds (the reid service answers in
 #: milliseconds, so an identity that has not come by then is not coming).
 DEFAULT_RETRY_AFTER_S = 2.0
@@ -257,7 +263,7 @@ class HandoffPlanner:
         drift: the appearance drift check (``campus_tracker.core.drift``): a track whose new samples show
             another person gets a fresh identity there (``None``: off).
         born_entries: a track first seen past a handoff line is held as an entry from there (see the module
-            doc; needs the ``sides`` of ``step``).
+            doc; needs the ``sides`` of ``step``; off by default, ``DEFAULT_BORN_ENTRIES``).
     """
 
     def __init__(
@@ -269,7 +275,7 @@ class HandoffPlanner:
         retry_after_s: float = DEFAULT_RETRY_AFTER_S,
         retry_min_new_samples: int = DEFAULT_RETRY_MIN_NEW_SAMPLES,
         drift: DriftConfig | None = None,
-        born_entries: bool = True,
+        born_entries: bool = DEFAULT_BORN_ENTRIES,
     ) -> None:
         if samples_k < 1 or entry_timeout_s <= 0.0:
             raise TrackerInputError("samples_k must be >= 1 and entry_timeout_s > 0")

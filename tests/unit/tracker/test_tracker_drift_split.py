@@ -241,7 +241,8 @@ def test_a_track_first_seen_past_the_line_is_an_entry_from_there() -> None:
     out = _past_line_run(6, planner)
     assert [r.kind for r in out] == ["entry", "exit", "end"]
     entry, exit_ = out[0], out[1]
-    assert (entry.line, entry.t_s, entry.position_norm) == ("edge", 0.0, pytest.approx(0.4))
+    assert (entry.line, entry.t_s) == ("edge", 0.0)
+    assert entry.position_norm == pytest.approx(0.4)
     assert entry.embeddings.shape == (4, D)
     assert np.allclose(entry.embeddings, _person(0, 6, 13)[:4])  # its first K
     assert exit_.t_s == 5.0

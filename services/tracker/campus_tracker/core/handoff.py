@@ -66,8 +66,8 @@ DEFAULT_ENTRY_TIMEOUT_S = 3.0
 #: Default number of retries of an entry that got no identity. Off: on the PETS09 split view (the only
 #: footage with identities) a retry found no right match the first try had missed and made one more wrong
 #: one between look-alikes (docs/benchmarks/70_reid.md); with the lease and identity splits it helped one
-#: tuning geometry's recall and cost it pair precision (docs/benchmarks/71_handoff.md), and a retry of an
-#: entry that waits for a held identity could claim a second exit; a deployment can turn it on per planner.
+#: tuning geometry's recall and cost it pair precision (docs/benchmarks/71_handoff.md; the same again once
+#: the lease refused a waiting track's retry a second exit, lease.may_claim); a deployment can turn it on.
 DEFAULT_ENTRY_RETRIES = 0
 #: Default for entries of tracks first seen past a handoff line. Off: on the split view it raised one
 #: tuning geometry's handoff recall (0:300|400:768, 0.552 -> 0.621) and changed no other tuning score, but

@@ -11,6 +11,9 @@ from campus_reid.adapters.memory_store import MemoryGalleryStore
 from campus_reid.app import ReidService
 from campus_reid.core import lease
 from campus_reid.core.lease import Waiter
+from campus_reid.core.matcher import MatchRule
+from campus_reid.core.travel import TravelLearning, TravelWindows
+from campus_reid.flow import QUEUED, entry_from_message, match_entry_leased
 from campus_reid.settings import ReidServiceSettings
 from campus_shared.config import CameraConfig, Line, LineRef, ReidSettings, TrackerSettings
 from campus_shared.schemas.v1 import ConfigMessage, HandoffMessage
@@ -62,6 +65,27 @@ async def test_a_waiting_track_claims_no_second_exit() -> None:
     await svc.handle(anyctx, store, ended("west", 1, 7.0))
     assert [(i.track_id, i.global_id) for i in ctx.bus.identities] == [(8, "west-2-1"), (7, "west-1-1")]
     assert store.waiting_for("east-7-1") is None  # granted: it waits no more
+
+
+async def test_a_queued_entry_claims_and_teaches_nothing() -> None:
+    """The flow's answer for an entry of a waiting track: no match, ``queued``, the exit still there, and no
+    travel time learned from a handoff that did not happen."""
+    svc, store, ctx = _svc(), MemoryGalleryStore(), FakeContext()
+    anyctx: Any = ctx
+    await svc.handle(anyctx, store, handoff("exit", "west", 1, person(1), 0.0, uid=True))
+    await svc.handle(anyctx, store, handoff("entry", "east", 7, person(1), 3.0, uid=True))  # waits
+    await svc.handle(anyctx, store, handoff("exit", "west", 2, person(2), 4.0, uid=True))
+    windows = TravelWindows(TravelLearning(min_confirmed=1, confirm_lead=0.0))
+    retry = entry_from_message(handoff("entry", "east", 7, person(2), 5.0, uid=True))
+    outcome = await match_entry_leased(store, retry, MatchRule(min_similarity=0.5), windows)
+    assert (outcome.lease, outcome.decision.reason, outcome.decision.matched) == ("queued", QUEUED, None)
+    assert outcome.decision.candidates[0].global_id == "west-2-1"  # it did match person 2's exit ...
+    assert windows.max_travel_s("west", "edge", "east", "edge") is None  # ... and learned nothing from it
+    other = entry_from_message(handoff("entry", "east", 8, person(2), 6.0, uid=True))
+    taken = await match_entry_leased(store, other, MatchRule(min_similarity=0.5), windows)
+    assert taken.lease == "waiting"  # person 2's exit was still there; its track still holds the identity
+    assert taken.waiter is not None
+    assert taken.waiter.global_id == "west-2-1"
 
 
 def test_lease_ttl_is_the_track_buffer_plus_the_hold() -> None:

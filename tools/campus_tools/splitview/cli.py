@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from campus_reid.core.errors import ReidError
-from campus_tracker.core.handoff import DEFAULT_ENTRY_RETRIES
+from campus_tracker.core.handoff import DEFAULT_BORN_ENTRIES, DEFAULT_ENTRY_RETRIES
 
 from campus_tools.cli import add_version
 from campus_tools.splitview.family import geometries, markdown_table, parse_geometry, summarise
@@ -78,6 +78,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="a track that ends past the handoff line without having crossed it (first seen there) is "
         "handed off as an exit when it ends, as the tracker does (default on)",
+    )
+    p.add_argument(
+        "--born-entries",
+        action=argparse.BooleanOptionalAction,
+        default=DEFAULT_BORN_ENTRIES,
+        help="a track first seen past the handoff line (it came in from the far side) is held as an entry "
+        f"from its first frame (HandoffPlanner(born_entries=...); default {DEFAULT_BORN_ENTRIES})",
     )
     p.add_argument(
         "--appearance-weight",

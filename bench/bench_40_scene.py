@@ -121,8 +121,9 @@ def _cost_run(config: CameraConfig, feet: np.ndarray) -> tuple[list[float], floa
         times.append(time.perf_counter() - t0)
         n_events += len(step.events)
     paths = [[(x / FRAME_W, y / FRAME_H) for x, y in feet[:, i].tolist()] for i in range(feet.shape[1])]
+    seen_at = [[f / FPS for f in range(feet.shape[0])]] * feet.shape[1]
     t0 = time.perf_counter()
-    count_paths(config, paths)
+    count_paths(config, paths, times=seen_at)
     ref_per_frame = (time.perf_counter() - t0) / feet.shape[0]
     return times, ref_per_frame, n_events
 
@@ -212,7 +213,7 @@ def main() -> int:
 
     # 3. Counting.
     scene = load_scene(SCENE)
-    expected = reference_counts(scene, read_mot_tracks(gt, min_conf=1.0), size)
+    expected = reference_counts(scene, read_mot_tracks(gt, min_conf=1.0), size, info.frame_rate_hz)
     dets = read_detections(pets09 / "det_sort_frcnn" / "det.txt")
 
     def tracker_core(cfg: CameraConfig) -> CountSummary:
@@ -222,11 +223,11 @@ def main() -> int:
         return live.close().counts()
 
     tracker_only = tracker_core(scene)
-    # Sensitivity: the same with a shorter hysteresis (3 frames), gt recounted with it too.
+    # Sensitivity: the same with a shorter hysteresis (0.25 s: 3 frames at 7 fps), gt recounted with it too.
     short = scene.model_copy(
-        update={"zones": tuple(z.model_copy(update={"min_frames_inside": 3}) for z in scene.zones)}
+        update={"zones": tuple(z.model_copy(update={"min_inside_s": 0.25}) for z in scene.zones)}
     )
-    expected_short = reference_counts(short, read_mot_tracks(gt, min_conf=1.0), size)
+    expected_short = reference_counts(short, read_mot_tracks(gt, min_conf=1.0), size, info.frame_rate_hz)
     short_rows, _ = _count_rows(expected_short, {"tracker core on det_sort_frcnn": tracker_core(short)})
     pipe_path, pipe_cmd, pipe_s = _pipeline_tracks(pets09, args.pipeline_tracks)
     replay = SceneRecorder(scene, size, info.frame_rate_hz)
@@ -291,9 +292,10 @@ def main() -> int:
         "### Counting on real data",
         "",
         f"Scene `{_rel(SCENE)}`: line `walkway` across the path (x = 0.45), zones `west_path` and `junction` "
-        "(capacity 3), `min_frames_inside` 7 (1 s at 7 fps). Expected counts: the gt tracks (conf 1) through "
-        "the scalar reference rules (`python -m campus_tools.scene --reference`). Counted: the scene "
-        "engine with its defaults (stitching of tracks lost a moment ago on).",
+        "(capacity 3), `min_inside_s` 0.8 (7 frames at 7 fps: frames 0 to 6 span 6/7 s). Expected counts: "
+        "the gt tracks (conf 1) through the scalar reference rules (`python -m campus_tools.scene "
+        "--reference`). Counted: the scene engine with its defaults (stitching of tracks lost a moment "
+        "ago on).",
         "- tracker core: `campus_tools.offline.iter_sequence` on `det_sort_frcnn`, each `TrackerStep` fed "
         "to the engine with its `ended_ids`",
         f"- full pipeline: `{pipe_cmd}`"
@@ -304,7 +306,8 @@ def main() -> int:
         "",
         f"Target (full pipeline) within {TARGET_COUNT_TOL:.0%} of gt: **{_word(counts_ok)}**; tracker core "
         f"on the public detections: **{_word(run_ok['tracker core on det_sort_frcnn'])}**. "
-        "`min_frames_inside` = 7 was chosen on this sequence (there is no held-out one); with 3 frames:",
+        "`min_inside_s` = 0.8 (7 frames) was chosen on this sequence (there is no held-out one); with 0.25 s "
+        "(3 frames, the default):",
         "",
         *short_rows,
     ]

@@ -127,8 +127,12 @@ class DetectorSettings(_Strict):
         "none",
         description="camera motion compensation sent to the tracker; the seed's 'orb' maps to 'sparse_flow'",
     )
-    embed_every_n_frames: int = Field(
-        5, ge=1, le=1000, description="an appearance embedding per person at most every N frames"
+    embed_every_s: float = Field(
+        0.7,
+        ge=0.0,
+        le=600.0,
+        description="an appearance embedding per region of the frame at most every this many seconds of "
+        "video (frame index / fps; 0.7: every 5th frame at 7 fps, every 21st at 30 fps; 0: every frame)",
     )
     embedding_model: str = Field("osnet_x0_25_msmt17.onnx", description="ReID embedder in the models folder")
     max_embeddings_per_frame: int = Field(
@@ -427,7 +431,14 @@ class Zone(_WithId):
     outside_name: Name = "outside"
     polygon: PolygonNorm
     anchor: Literal["foot", "center"] = Field("foot", description="box point tested for membership")
-    min_frames_inside: int = Field(3, ge=1, le=1000, description="hysteresis before entering/leaving counts")
+    min_inside_s: float = Field(
+        0.25,
+        ge=0.0,
+        le=600.0,
+        description="hysteresis: entering (leaving) counts once the track is seen inside (outside) for this "
+        "long, from its first such sighting to the latest, not seen the other way between (0.25: 3 frames at "
+        "7 fps, 9 at 30 fps; 0: at once)",
+    )
     capacity: int | None = Field(
         None, ge=1, le=b.MAX_ZONE_CAPACITY, description="crowding when more people than this"
     )

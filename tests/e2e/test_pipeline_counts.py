@@ -56,6 +56,7 @@ def test_pipeline_counts_match_ground_truth(tmp_path: Path) -> None:
         load_scene(SCENE),
         read_mot_tracks(pets / "gt" / "gt.txt", min_conf=1.0),
         (info.im_width, info.im_height),
+        info.frame_rate_hz,
     )
     problems = []
     for direction, n_exp in expected.line_counts["walkway"].items():

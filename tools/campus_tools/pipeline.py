@@ -48,7 +48,13 @@ from campus_detector.core.errors import DetectorError
 from campus_detector.core.filters import PERSON_CLASS_ID
 from campus_detector.core.picodet import PICODET_INPUT_HW
 from campus_detector.core.warp import CameraMotionEstimator, warp_to_original
-from campus_detector.embedding import RowEmbeddings, embed_budget_for, embed_persons, open_embedder
+from campus_detector.embedding import (
+    RowEmbeddings,
+    embed_budget_for,
+    embed_persons,
+    media_time_s,
+    open_embedder,
+)
 from campus_shared.codec import decode_embeddings, encode_embeddings
 from campus_shared.config import CameraConfig
 from campus_shared.paths import default_models_dir
@@ -387,10 +393,11 @@ def run_pipeline(
                 if motion is not None:
                     warp = warp_to_original(motion.update(image).matrix, (ih, iw), (oh, ow))
                 rows: RowEmbeddings | Future[RowEmbeddings]
+                t_s = media_time_s(frame.index, fps)  # the detector service's time: index / source fps
                 if pool is not None:  # one worker: frames are embedded in order, the budget stays sequential
-                    rows = pool.submit(embed_persons, embedder, budget, frame.index, image, dets)
+                    rows = pool.submit(embed_persons, embedder, budget, t_s, image, dets)
                 else:
-                    rows = embed_persons(embedder, budget, frame.index, image, dets)
+                    rows = embed_persons(embedder, budget, t_s, image, dets)
                 if pending is not None:
                     finish(pending)
                 pending = _Detected(frame.index, image, dets, boxes, warp, (ow, oh), rows)

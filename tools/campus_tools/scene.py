@@ -5,7 +5,10 @@ The offline tools (``campus_tools.offline``, ``campus_tools.pipeline``) add the 
 frame's tracker output. Files:
 
 - ``--scene SCENE.json``: the JSON of a ``CameraConfig`` (the document the config service stores); fields left
-  out take their defaults (``camera_id`` and ``name`` too). A wrong field is reported with its location.
+  out take their defaults (``camera_id`` and ``name`` too). A wrong field is reported with its location. The
+  settings that counted frames before they were seconds (``detector.embed_every_n_frames``,
+  ``zones[].min_frames_inside``) are converted as the config service converts its stored documents (at 7 fps,
+  ``campus_config_api.core.doc_migrations.frame_counts_to_seconds``), with a warning naming the new field.
 - ``--events-out EVENTS.jsonl``: one JSON object per event: ``type``, ``frame``, ``track_id``, plus ``line``
   and ``direction`` (crossings) or ``zone`` (zone and crowding events), and the other fields that are set.
 - ``--map-out MAP.csv``: ``frame,track_id,map_x,map_y`` (metres in the campus frame; needs a calibration).
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -28,6 +32,7 @@ from typing import IO, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
+from campus_config_api.core.doc_migrations import frame_counts_to_seconds_changes
 from campus_shared.config import CameraConfig
 from campus_shared.mapping import fit_homography
 from campus_tracker.core.bytetrack import TrackerStep
@@ -44,6 +49,8 @@ from campus_tools.scene_reference import CountSummary, count_paths
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+
+log = logging.getLogger(__name__)
 
 #: Filled in when a scene file leaves them out (offline runs need no real camera identity).
 OFFLINE_CAMERA_ID = "offline"
@@ -64,7 +71,10 @@ def parse_scene(values: Any, source: str = "scene") -> CameraConfig:
     """A ``CameraConfig`` from a JSON-like object; ``camera_id``/``name`` default for offline use."""
     if not isinstance(values, dict):
         raise SceneFileError(f"{source}: a scene must be a JSON object of CameraConfig fields")
-    doc = {"camera_id": OFFLINE_CAMERA_ID, "name": OFFLINE_CAMERA_NAME, **values}
+    doc, notes = frame_counts_to_seconds_changes(values)
+    for note in notes:
+        log.warning("%s: %s; write the new field (seconds) in the file", source, note)
+    doc = {"camera_id": OFFLINE_CAMERA_ID, "name": OFFLINE_CAMERA_NAME, **doc}
     try:
         return CameraConfig.model_validate(doc)
     except ValidationError as exc:
@@ -299,17 +309,23 @@ def run_on_mot(recorder: SceneRecorder, tracks: MotTracks, hold_s: float | None 
     return recorder.summary()
 
 
-def reference_counts(config: CameraConfig, tracks: MotTracks, frame_size_px: tuple[int, int]) -> CountSummary:
-    """Counts of the scalar reference rules over each track's path (see ``campus_tools.scene_reference``)."""
+def reference_counts(
+    config: CameraConfig, tracks: MotTracks, frame_size_px: tuple[int, int], frame_rate_hz: float
+) -> CountSummary:
+    """Counts of the scalar reference rules over each track's path (see ``campus_tools.scene_reference``);
+    frame ``f`` (1-based) is at ``(f - 1) / frame_rate_hz`` seconds, as :class:`SceneRecorder` feeds it."""
     w, h = frame_size_px
     feet: list[list[tuple[float, float]]] = []
     centers: list[list[tuple[float, float]]] = []
+    times: list[list[float]] = []
     for tid in np.unique(tracks.ids).tolist():
-        b = tracks.boxes_xyxy[tracks.ids == tid]  # already in frame order
+        mine = tracks.ids == tid
+        b = tracks.boxes_xyxy[mine]  # already in frame order
         cx = ((b[:, 0] + b[:, 2]) / 2.0 / w).tolist()
         feet.append(list(zip(cx, (b[:, 3] / h).tolist(), strict=True)))
         centers.append(list(zip(cx, ((b[:, 1] + b[:, 3]) / 2.0 / h).tolist(), strict=True)))
-    return count_paths(config, feet, centers)
+        times.append([(int(f) - 1) / frame_rate_hz for f in tracks.frames[mine].tolist()])
+    return count_paths(config, feet, centers, times)
 
 
 @dataclass(frozen=True, slots=True)
@@ -402,7 +418,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         size = (info.im_width, info.im_height)
         tracks = read_mot_tracks(args.tracks, args.min_conf)
         if args.reference:
-            counts = reference_counts(load_scene(args.scene), tracks, size)
+            counts = reference_counts(load_scene(args.scene), tracks, size, info.frame_rate_hz)
             print(json.dumps(counts.as_dict(), indent=2, sort_keys=True))
             return 0
         recorder = open_scene_recorder(args, size, info.frame_rate_hz)

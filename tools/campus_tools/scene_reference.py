@@ -83,18 +83,25 @@ def line_crossings(path: Sequence[Point], line: Line) -> list[str]:
     return out
 
 
-def zone_visits(path: Sequence[Point], zone: Zone) -> int:
-    """Confirmed entries of one anchor path into a zone (``min_frames_inside`` frames of hysteresis)."""
+def zone_visits(path: Sequence[Point], times: Sequence[float], zone: Zone) -> int:
+    """Confirmed entries of one anchor path (seen at ``times``, seconds) into a zone: the new answer must hold
+    from its first sighting to the current one for ``min_inside_s`` (a microsecond of slack)."""
+    if len(times) != len(path):
+        raise ValueError(f"a path of {len(path)} points needs as many times, got {len(times)}")
     inside = False
-    streak = 0
+    since: float | None = None  # time of the first sighting that disagrees with ``inside``
     visits = 0
     polygon = [(float(x), float(y)) for x, y in zone.polygon]
-    for p in path:
+    for p, t in zip(path, times, strict=True):
         raw = inside_polygon(p, polygon)
-        streak = streak + 1 if raw != inside else 0
-        if streak >= zone.min_frames_inside:
+        if raw == inside:
+            since = None
+            continue
+        if since is None:
+            since = t
+        if t - since >= zone.min_inside_s - 1e-6:
             inside = raw
-            streak = 0
+            since = None
             visits += int(raw)
     return visits
 
@@ -103,12 +110,15 @@ def count_paths(
     config: CameraConfig,
     foot_paths: Iterable[Sequence[Point]],
     center_paths: Iterable[Sequence[Point]] | None = None,
+    times: Iterable[Sequence[float]] | None = None,
 ) -> CountSummary:
     """Counts over person tracks given as anchor paths (normalised image points, one per frame seen).
 
-    ``center_paths`` (box centres, same order) are needed only for zones with ``anchor="center"``.
+    ``center_paths`` (box centres, same order) are needed only for zones with ``anchor="center"``; ``times``
+    (seconds, one per point, same order) only for zones, whose hysteresis is in seconds.
     """
     feet = [list(p) for p in foot_paths]
+    seen_at = [list(t) for t in times] if times is not None else None
     centers = [list(p) for p in center_paths] if center_paths is not None else None
     lines: dict[str, dict[str, int]] = {}
     for ln in config.lines:
@@ -125,5 +135,7 @@ def count_paths(
             paths = centers
         else:
             paths = feet
-        zones[z.name] = sum(zone_visits(path, z) for path in paths)
+        if seen_at is None:
+            raise ValueError(f"zone {z.name!r} has a hysteresis in seconds: give times")
+        zones[z.name] = sum(zone_visits(path, t, z) for path, t in zip(paths, seen_at, strict=True))
     return CountSummary(lines, zones)

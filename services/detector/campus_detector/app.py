@@ -48,7 +48,13 @@ from campus_detector.core.detections import Detections
 from campus_detector.core.embed_budget import EmbedBudget
 from campus_detector.core.privacy import blur_people
 from campus_detector.core.warp import CameraMotionEstimator, warp_to_original
-from campus_detector.embedding import embed_budget_for, embed_persons, embedder_key, open_embedder
+from campus_detector.embedding import (
+    embed_budget_for,
+    embed_persons,
+    embedder_key,
+    media_time_s,
+    open_embedder,
+)
 from campus_detector.embedding import embedder_wanted as embedder_wanted  # re-exported: it lived here
 from campus_detector.settings import DetectorServiceSettings
 
@@ -312,9 +318,11 @@ class DetectionWorker:
 
     def _embed(self, frame: Frame, dets: Detections) -> tuple[dict[int, npt.NDArray[np.float32]], float]:
         """Embeddings of the person boxes the budget picks this frame (row -> vector) and their cost (ms);
-        ``campus_detector.embedding.embed_persons``, the function the offline pipeline calls too."""
+        ``campus_detector.embedding.embed_persons``, the function the offline pipeline calls too, at the
+        frame's media time (``index / source fps``)."""
         t0 = time.perf_counter()
-        embeddings = embed_persons(self.embedder, self.budget, frame.index, frame.image, dets)
+        t_s = media_time_s(frame.index, self.fps)
+        embeddings = embed_persons(self.embedder, self.budget, t_s, frame.image, dets)
         return embeddings, (time.perf_counter() - t0) * 1000.0 if embeddings else 0.0
 
 

@@ -3,6 +3,8 @@
 
 - :func:`embedder_wanted`: the embedding model a camera runs, or None (only with a ``handoff`` line);
 - :func:`embed_budget_for`: the camera's :class:`~campus_detector.core.embed_budget.EmbedBudget`;
+- :func:`media_time_s`: the time the budget runs on, ``frame index / fps`` (the source's nominal rate; both
+  callers use it, so both pick the same boxes);
 - :func:`open_embedder`: the camera's :class:`~campus_detector.adapters.embedder.Embedder`, or None (its
   ``embedding_precision``: fp32 from the models folder, int8 from the model cache, see
   :mod:`campus_detector.core.embedder_file`);
@@ -48,8 +50,16 @@ def embed_budget_for(config: CameraConfig) -> EmbedBudget:
     """A fresh embedding budget for the camera: its periods and cap, near its handoff lines."""
     d = config.detector
     lines = [(ln.start, ln.end) for ln in config.lines if ln.handoff]
-    cfg = EmbedBudgetConfig(every_n_frames=d.embed_every_n_frames, max_per_frame=d.max_embeddings_per_frame)
+    cfg = EmbedBudgetConfig(every_s=d.embed_every_s, max_per_frame=d.max_embeddings_per_frame)
     return EmbedBudget(cfg, handoff_lines=lines)
+
+
+def media_time_s(frame_index: int, fps: float) -> float:
+    """A frame's media time, seconds: ``frame_index / fps`` (0-based index; a live source's index counts the
+    frames it dropped, so this keeps pace with the camera). Raises ``ValueError`` for ``fps <= 0``."""
+    if not fps > 0.0:
+        raise ValueError(f"a frame rate must be > 0, got {fps}")
+    return frame_index / fps
 
 
 def embedder_key(config: CameraConfig) -> tuple[str, str] | None:
@@ -95,18 +105,19 @@ def open_embedder(
 def embed_persons(
     embedder: Embedder | None,
     budget: EmbedBudget,
-    frame_index: int,
+    t_s: float,
     image: npt.NDArray[np.uint8],
     dets: Detections,
 ) -> RowEmbeddings:
-    """Embeddings of the person boxes of ``dets`` (pixels of ``image``) the budget picks at ``frame_index``
-    (row of ``dets`` -> vector); empty without an embedder or a pick. Frames must come in order."""
+    """Embeddings of the person boxes of ``dets`` (pixels of ``image``) the budget picks at media time ``t_s``
+    (:func:`media_time_s`; row of ``dets`` -> vector); empty without an embedder or a pick. Frames must come
+    in order (a time going back starts the budget afresh)."""
     if embedder is None or len(dets) == 0:
         return {}
     rows = np.flatnonzero(dets.class_ids == PERSON_CLASS)
     h, w = image.shape[:2]
     boxes_norm = dets.boxes_xyxy[rows].astype(np.float64) / np.array([w, h, w, h])
-    chosen = rows[budget.select(frame_index, boxes_norm)]
+    chosen = rows[budget.select(t_s, boxes_norm)]
     if chosen.shape[0] == 0:
         return {}
     vectors = embedder.embed(image, dets.boxes_xyxy[chosen])

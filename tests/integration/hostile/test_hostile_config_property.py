@@ -63,7 +63,7 @@ def _zones(draw: st.DrawFn) -> list[dict[str, Any]]:
             "name": f"zone{i}",
             "polygon": draw(_rectangle()),
             "anchor": draw(st.sampled_from(["foot", "center"])),
-            "min_frames_inside": draw(st.integers(1, 1000)),
+            "min_inside_s": draw(st.floats(0.0, 600.0)),
             "capacity": draw(st.none() | st.integers(1, bounds.MAX_ZONE_CAPACITY)),
             "density_limit_ppm2": draw(st.none() | st.floats(0.01, bounds.MAX_DENSITY_PPM2)),
         }
@@ -163,7 +163,7 @@ def camera_configs(draw: st.DrawFn) -> dict[str, Any]:
             "iou_thres": draw(st.floats(0.01, 1.0)),
             "classes": sorted(classes),
             "cmc_method": draw(st.sampled_from(["none", "sparse_flow"])),
-            "embed_every_n_frames": draw(st.integers(1, 1000)),
+            "embed_every_s": draw(st.floats(0.0, 600.0)),
             "embedding_model": draw(st.sampled_from(sorted(bounds.EMBEDDING_MODELS))),
             "max_embeddings_per_frame": draw(st.integers(0, 256)),
         },

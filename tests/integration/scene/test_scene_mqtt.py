@@ -32,7 +32,7 @@ async def test_events_and_retained_occupancy_reach_subscribers(
         name="c",
         lines=(Line(name="gate", start=(0.5, 0.0), end=(0.5, 1.0), handoff=True),),
         zones=(
-            Zone(name="plaza", polygon=[(0.6, 0.2), (0.9, 0.2), (0.9, 0.8), (0.6, 0.8)], min_frames_inside=2),
+            Zone(name="plaza", polygon=[(0.6, 0.2), (0.9, 0.2), (0.9, 0.8), (0.6, 0.8)], min_inside_s=0.1),
         ),
     )
     engine = SceneEngine(cfg, (100, 100), 10.0)

@@ -4,17 +4,26 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+import pytest
 from campus_config_api.core.doc_migrations import (
     DOCUMENT_STEPS,
+    LEGACY_FPS,
     clear_refused_source,
+    embed_frames_to_s,
+    frame_counts_to_seconds,
+    frame_counts_to_seconds_changes,
     give_zones_and_lines_ids,
     migrate_diff,
     migrate_document,
     redact_source_credentials,
     reset_out_of_bounds_fields,
     tracker_box_area_to_fraction,
+    zone_frames_to_s,
 )
-from campus_shared.config import CameraConfig, element_id
+from campus_detector.core.embed_budget import EmbedBudget, EmbedBudgetConfig
+from campus_shared.config import CameraConfig, Zone, element_id
+from campus_tracker.core.scene.zones import ZoneRules
 
 
 def _doc(**fields: Any) -> dict[str, Any]:
@@ -145,3 +154,69 @@ def test_ids_already_given_are_kept() -> None:
 def test_the_id_step_runs_before_the_bounds_reset() -> None:
     names = [step.__name__ for step in DOCUMENT_STEPS]
     assert names.index("give_zones_and_lines_ids") < names.index("reset_out_of_bounds_fields")
+
+
+def _old_frames_doc(embed_frames: object, zone_frames: object) -> dict[str, Any]:
+    """A document as stored before the frame counts became seconds."""
+    doc = _doc()
+    doc["detector"] = {k: v for k, v in doc["detector"].items() if k != "embed_every_s"}
+    doc["detector"]["embed_every_n_frames"] = embed_frames
+    doc["zones"] = [{"name": "plaza", "polygon": SQUARE, "min_frames_inside": zone_frames}]
+    return doc
+
+
+def test_frame_counts_become_seconds_at_7_fps() -> None:
+    stored = _old_frames_doc(5, 3)
+    out, notes = frame_counts_to_seconds_changes(stored)
+    assert out["detector"]["embed_every_s"] == embed_frames_to_s(5) == 0.643
+    assert out["zones"][0]["min_inside_s"] == zone_frames_to_s(3) == 0.214
+    assert "embed_every_n_frames" not in out["detector"]
+    assert "min_frames_inside" not in out["zones"][0]
+    assert "embed_every_n_frames" in stored["detector"], "the input is not changed"
+    assert notes == [
+        "detector.embed_every_n_frames 5 (frames) -> detector.embed_every_s 0.643 (seconds, at 7 fps)",
+        "zones.0.min_frames_inside 3 (frames) -> zones.0.min_inside_s 0.214 (seconds, at 7 fps)",
+    ]
+    config = CameraConfig.model_validate(migrate_document(stored))
+    assert (config.detector.embed_every_s, config.zones[0].min_inside_s) == (0.643, 0.214)
+    # idempotent (revision 0004 re-applies every step), and a document without the old fields is untouched
+    assert frame_counts_to_seconds(out) is out
+    assert migrate_document(migrate_document(stored)) == migrate_document(stored)
+    assert zone_frames_to_s(1) == 0.0
+
+
+def test_a_new_field_wins_and_nonsense_takes_the_default() -> None:
+    both = _old_frames_doc(5, 3)
+    both["detector"]["embed_every_s"] = 2.0
+    both["zones"][0]["min_inside_s"] = 1.5
+    out, notes = frame_counts_to_seconds_changes(both)
+    assert (out["detector"]["embed_every_s"], out["zones"][0]["min_inside_s"]) == (2.0, 1.5)
+    assert all("dropped" in n for n in notes)
+    bad = CameraConfig.model_validate(migrate_document(_old_frames_doc("five", 0)))
+    assert bad.detector.embed_every_s == 0.7
+    assert bad.zones[0].min_inside_s == 0.25
+    huge = CameraConfig.model_validate(migrate_document(_old_frames_doc(10**6, 10**6)))
+    assert huge.detector.embed_every_s == 0.7, "out of bounds after conversion: the bounds step resets it"
+
+
+@pytest.mark.parametrize("frames", [1, 2, 3, 5, 7, 20, 1000])
+def test_converted_values_behave_as_the_frame_counts_did_at_7_fps(frames: int) -> None:
+    """The embedding budget picks a standing person every N frames, a zone flips on the N-th sighting."""
+    budget = EmbedBudget(EmbedBudgetConfig(every_s=embed_frames_to_s(frames)))
+    n = 3 * frames + 1
+    picks = [i for i in range(n) if len(budget.select(i / LEGACY_FPS, [[0.2, 0.2, 0.25, 0.4]]))]
+    assert picks == list(range(0, n, frames))
+    zone = Zone(name="z", polygon=[(0.0, 0.0), (0.5, 0.0), (0.5, 1.0), (0.0, 1.0)])
+    rules = ZoneRules([zone.model_copy(update={"min_inside_s": zone_frames_to_s(frames)})])
+    rules.add_rows(1)
+    flips = [
+        i
+        for i in range(n)
+        if rules.update(np.array([0]), np.array([[True]]), i / LEGACY_FPS)  # inside from frame 0
+    ]
+    assert flips == [frames - 1]
+
+
+def test_the_frames_step_runs_before_the_bounds_reset() -> None:
+    names = [step.__name__ for step in DOCUMENT_STEPS]
+    assert names.index("frame_counts_to_seconds") < names.index("reset_out_of_bounds_fields")

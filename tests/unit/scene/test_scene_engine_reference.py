@@ -16,13 +16,13 @@ LINES = (
     Line(name="short", start=(0.2, 0.5), end=(0.35, 0.5), min_travel_norm=0.0),
 )
 ZONES = (
-    Zone(name="a", polygon=[(0.2, 0.2), (0.6, 0.25), (0.5, 0.6), (0.25, 0.5)], min_frames_inside=2),
-    Zone(name="b", polygon=[(0.5, 0.4), (0.9, 0.4), (0.9, 0.9)], min_frames_inside=4),
+    Zone(name="a", polygon=[(0.2, 0.2), (0.6, 0.25), (0.5, 0.6), (0.25, 0.5)], min_inside_s=0.1),
+    Zone(name="b", polygon=[(0.5, 0.4), (0.9, 0.4), (0.9, 0.9)], min_inside_s=0.3),
     Zone(
         name="c",
         polygon=[(0.1, 0.6), (0.4, 0.6), (0.4, 0.95), (0.1, 0.95)],
         anchor="center",
-        min_frames_inside=1,
+        min_inside_s=0.0,
     ),
 )
 CONFIG = CameraConfig(camera_id="c", name="c", lines=LINES, zones=ZONES)
@@ -42,6 +42,7 @@ def test_engine_counts_equal_reference_counts(seed: int, n_tracks: int, n_frames
     visits = {z.name: 0 for z in ZONES}
     paths: list[list[tuple[float, float]]] = [[] for _ in range(n_tracks)]
     centers: list[list[tuple[float, float]]] = [[] for _ in range(n_tracks)]
+    times: list[list[float]] = [[] for _ in range(n_tracks)]
     for f in range(n_frames):
         tracks = []
         for i in np.flatnonzero(visible[f]):
@@ -50,10 +51,11 @@ def test_engine_counts_equal_reference_counts(seed: int, n_tracks: int, n_frames
             tracks.append(SceneTrack(int(i) + 1, 0, box))
             paths[i].append((fx / W, fy / H))
             centers[i].append((fx / W, (fy - BOX_H / 2) / H))
+            times[i].append(f / 10.0)
         step = engine.step(f + 1, f / 10.0, tracks)
         for e in step.events:
             if e.is_new_visit and e.zone is not None:
                 visits[e.zone] += 1
-    expected = count_paths(CONFIG, paths, centers)
+    expected = count_paths(CONFIG, paths, centers, times)
     assert engine.line_counts() == expected.line_counts
     assert visits == expected.zone_visits

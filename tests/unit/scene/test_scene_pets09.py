@@ -45,7 +45,9 @@ def counts(pets09: Path) -> tuple[CountSummary, CountSummary]:
     info = read_seqinfo(pets09 / "seqinfo.ini")
     size = (info.im_width, info.im_height)
     scene = load_scene(SCENE)
-    expected = reference_counts(scene, read_mot_tracks(pets09 / "gt" / "gt.txt", min_conf=1.0), size)
+    expected = reference_counts(
+        scene, read_mot_tracks(pets09 / "gt" / "gt.txt", min_conf=1.0), size, info.frame_rate_hz
+    )
     recorder = SceneRecorder(scene, size, info.frame_rate_hz)
     dets = read_detections(pets09 / "det_sort_frcnn" / "det.txt")
     for fs in iter_sequence(dets, info, TrackerConfig()):

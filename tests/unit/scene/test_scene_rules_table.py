@@ -57,7 +57,7 @@ VERTICAL = Line(
     directions={"left_to_right": "west", "right_to_left": "east"},
     min_travel_norm=0.02,
 )
-SQUARE = Zone(name="plaza", polygon=[(0.3, 0.3), (0.7, 0.3), (0.7, 0.7), (0.3, 0.7)], min_frames_inside=3)
+SQUARE = Zone(name="plaza", polygon=[(0.3, 0.3), (0.7, 0.3), (0.7, 0.7), (0.3, 0.7)], min_inside_s=0.2)
 
 
 @dataclass(frozen=True)
@@ -242,7 +242,7 @@ def test_owner_back_clears_the_alarm_and_bag_without_owner_never_alarms() -> Non
 
 
 def test_crowding_raised_and_cleared_by_capacity() -> None:
-    zone = SQUARE.model_copy(update={"capacity": 2, "min_frames_inside": 1})
+    zone = SQUARE.model_copy(update={"capacity": 2, "min_inside_s": 0.0})
     cfg = CameraConfig(camera_id="c", name="c", zones=(zone,))
     three = [person(1, 0.4, 0.5), person(2, 0.5, 0.5), person(3, 0.6, 0.5)]
     # Track 3 leaves the view after frame 3; the tracker ends it on frame 4 (a held track still counts).
@@ -266,7 +266,7 @@ def test_density_limit_uses_the_zone_area_on_the_map() -> None:
             PointPair(image=(0.0, 1.0), map_m=(0.0, 10.0)),
         ]
     )
-    zone = SQUARE.model_copy(update={"density_limit_ppm2": 0.1, "min_frames_inside": 1})
+    zone = SQUARE.model_copy(update={"density_limit_ppm2": 0.1, "min_inside_s": 0.0})
     cfg = CameraConfig(camera_id="c", name="c", zones=(zone,), map_calibration=cal)
     people = [person(i, 0.35 + 0.05 * i, 0.5) for i in range(1, 4)]  # 3 / 16 m² > 0.1
     engine, steps = run(cfg, [people[:1], people])

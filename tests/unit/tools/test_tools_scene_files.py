@@ -28,7 +28,7 @@ SCENE = {
     "frame_size_px": [100, 100],
     "lines": [{"name": "gate", "start": [0.5, 0.0], "end": [0.5, 1.0], "min_travel_norm": 0.02}],
     "zones": [
-        {"name": "plaza", "polygon": [[0.6, 0.2], [0.9, 0.2], [0.9, 0.8], [0.6, 0.8]], "min_frames_inside": 2}
+        {"name": "plaza", "polygon": [[0.6, 0.2], [0.9, 0.2], [0.9, 0.8], [0.6, 0.8]], "min_inside_s": 0.1}
     ],
     "map_calibration": {
         "method": "homography",

@@ -30,7 +30,7 @@ def step_camera(
     boxes, det_scores = _detections(cam, frame_index, crop, cache)
     h, w = crop.shape[:2]
     scale = np.array([w, h, w, h], dtype=np.float64)
-    chosen = cam.budget.select(frame_index, boxes / scale)
+    chosen = cam.budget.select(t_s, boxes / scale)  # media time, as the detector service's budget
     emb = _embeddings(cam, frame_index, crop, boxes, chosen, embedder, cache)
     use_emb = cam.tracker.config.uses_embeddings
     step = cam.tracker.update(boxes, det_scores, embeddings=emb if use_emb else None, frame_wh=(w, h))

@@ -114,7 +114,7 @@ class ViewCamera:
 def budget_config(camera: CameraConfig) -> EmbedBudgetConfig:
     """The embedding budget a camera with this config runs (as the detector service builds it)."""
     d = camera.detector
-    return EmbedBudgetConfig(every_n_frames=d.embed_every_n_frames, max_per_frame=d.max_embeddings_per_frame)
+    return EmbedBudgetConfig(every_s=d.embed_every_s, max_per_frame=d.max_embeddings_per_frame)
 
 
 def _round_up(v: int, m: int) -> int:

@@ -28,7 +28,16 @@ Steps:
    association that named the other camera's line (``{"camera_id", "line": <name>}``) names its id
    (``line_id``), the one that line's own document gets by the same rule. Deterministic, so re-running it
    changes nothing and both ends of an association agree without reading the other document.
-5. ``reset_out_of_bounds_fields`` (issue 14): any other field outside the bounds (``campus_shared.bounds``)
+5. ``frame_counts_to_seconds`` (issue 15): the two settings that counted frames are times now, so one value
+   serves 7 to 30 fps: ``detector.embed_every_n_frames`` N becomes ``detector.embed_every_s`` and
+   ``zones[].min_frames_inside`` N becomes ``zones[].min_inside_s``, converted at 7 fps (the rate the
+   defaults were chosen at, PETS09's) to the middle of the range of seconds that behaves exactly as N frames
+   did at 7 fps (:func:`embed_frames_to_s`, :func:`zone_frames_to_s`): the budget's N frames between samples
+   is any period in ((N-1)/7, N/7] s, a zone's streak of N sightings spans (N-1)/7 s, so any value in
+   ((N-2)/7, (N-1)/7] (0 for N = 1). The middle keeps the behaviour if the camera's rate is a little off 7.
+   A new field already present wins; the old one is removed either way. The offline tools run the same
+   conversion on a ``--scene`` file (``campus_tools.scene.parse_scene``) and log a line naming the new field.
+6. ``reset_out_of_bounds_fields`` (issue 14): any other field outside the bounds (``campus_shared.bounds``)
    is removed and so takes its default; a document that still does not validate is left as it is.
 """
 
@@ -151,8 +160,68 @@ def give_zones_and_lines_ids(document: Document) -> Document:
     return out
 
 
+#: The frame rate the frame-count settings were chosen at (PETS09 S2.L1, 7 fps); their conversion's rate.
+LEGACY_FPS = 7.0
+
+
+def embed_frames_to_s(frames: int) -> float:
+    """An embedding period of ``frames`` at 7 fps in seconds: the middle of ((N-1)/7, N/7], to the ms."""
+    return round((max(frames, 1) - 0.5) / LEGACY_FPS, 3)
+
+
+def zone_frames_to_s(frames: int) -> float:
+    """A zone hysteresis of ``frames`` sightings at 7 fps in seconds: the middle of ((N-2)/7, (N-1)/7], to
+    the ms; 0 for one frame (flip at once)."""
+    return 0.0 if frames <= 1 else round((frames - 1.5) / LEGACY_FPS, 3)
+
+
+def _frame_count(value: Any) -> int | None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or value != value:
+        return None
+    return int(value) if float(value).is_integer() else None
+
+
+def frame_counts_to_seconds_changes(document: Document) -> tuple[Document, list[str]]:
+    """:func:`frame_counts_to_seconds`, and one line per field it converted or dropped (for a log)."""
+    detector, zones = document.get("detector"), document.get("zones")
+    old_zones = isinstance(zones, list) and any(
+        isinstance(z, dict) and "min_frames_inside" in z for z in zones
+    )
+    if not (isinstance(detector, dict) and "embed_every_n_frames" in detector) and not old_zones:
+        return document, []
+    out = copy.deepcopy(document)
+    notes: list[str] = []
+
+    def move(node: dict[str, Any], where: str, old: str, new: str, convert: Callable[[int], float]) -> None:
+        value = node.pop(old)
+        frames = _frame_count(value)
+        if new in node:
+            notes.append(f"{where}.{old} ({value!r}) dropped: {where}.{new} is set")
+        elif frames is None or frames < 1:
+            notes.append(
+                f"{where}.{old} ({value!r}) is not a frame count: dropped, {where}.{new} takes its default"
+            )
+        else:
+            node[new] = convert(frames)
+            notes.append(f"{where}.{old} {frames} (frames) -> {where}.{new} {node[new]} (seconds, at 7 fps)")
+
+    if isinstance(out.get("detector"), dict) and "embed_every_n_frames" in out["detector"]:
+        move(out["detector"], "detector", "embed_every_n_frames", "embed_every_s", embed_frames_to_s)
+    if isinstance(out.get("zones"), list):
+        for i, zone in enumerate(out["zones"]):
+            if isinstance(zone, dict) and "min_frames_inside" in zone:
+                move(zone, f"zones.{i}", "min_frames_inside", "min_inside_s", zone_frames_to_s)
+    return out, notes
+
+
+def frame_counts_to_seconds(document: Document) -> Document:
+    """Step 5: ``detector.embed_every_n_frames`` -> ``embed_every_s``, ``zones[].min_frames_inside`` ->
+    ``min_inside_s`` (frame counts at 7 fps -> seconds; see the module docstring)."""
+    return frame_counts_to_seconds_changes(document)[0]
+
+
 def reset_out_of_bounds_fields(document: Document) -> Document:
-    """Step 5: the fields ``CameraConfig`` refuses take their defaults (removed from the document)."""
+    """Step 6: the fields ``CameraConfig`` refuses take their defaults (removed from the document)."""
     out = copy.deepcopy(document)
     for _ in range(MAX_RESET_ROUNDS):
         try:
@@ -171,6 +240,7 @@ DOCUMENT_STEPS: tuple[DocumentStep, ...] = (
     clear_refused_source,
     tracker_box_area_to_fraction,
     give_zones_and_lines_ids,
+    frame_counts_to_seconds,
     reset_out_of_bounds_fields,
 )
 

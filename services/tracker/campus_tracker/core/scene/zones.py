@@ -1,10 +1,15 @@
 """Zone membership with hysteresis, and zone visits (enter / leave with dwell time).
 
 A track's anchor (foot point or box centre, per zone) is tested against every zone polygon at once; the raw
-answer must hold for ``min_frames_inside`` consecutive frames in which the track is seen before the track's
-confirmed state flips (entering *and* leaving), so a person walking along a zone's edge does not produce a
-burst of enter/leave events. The visit starts at the first frame of the inside streak and ends at the
-first frame of the outside streak (or the last frame seen, for a track that ends inside).
+answer must hold for ``min_inside_s`` seconds before the track's confirmed state flips (entering *and*
+leaving), so a person walking along a zone's edge does not produce a burst of enter/leave events. "Hold for
+``min_inside_s``": the time from the first frame of the streak (the first sighting that disagrees with the
+confirmed state) to the current one is at least ``min_inside_s`` (to a microsecond), and every sighting of
+the track between disagreed too (frames the track is not seen in neither break nor extend the streak's
+count; its time runs on). Times are the engine's frame times (the tracker's ``frame index / fps``), so one
+value serves any frame rate: 0.25 s is 3 frames at 7 fps (the span of frames 0, 1, 2 is 2/7 s) and 9 at
+30 fps; 0 flips on the first disagreeing frame. The visit starts at the first frame of the inside streak and
+ends at the first frame of the outside streak (or the last frame seen, for a track that ends inside).
 
 State is kept per (track row, zone) in arrays owned by :class:`ZoneRules`; rows follow the engine's track
 table (:meth:`add_rows`, :meth:`keep_rows`).
@@ -23,6 +28,9 @@ from campus_shared.geometry import pack_polygons, points_in_polygons
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
+
+#: Slack of the "held for at least ``min_inside_s``" test, seconds (frame times are ``index / fps``, rounded).
+TIME_TOLERANCE_S = 1e-6
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,7 +58,7 @@ class ZoneRules:
         self._packed = pack_polygons([z.polygon for z in self.zones])
         self._foot_cols = np.array([z.anchor == "foot" for z in self.zones], dtype=np.bool_)
         self._any_center = not bool(np.all(self._foot_cols))
-        self._min_frames = np.array([z.min_frames_inside for z in self.zones], dtype=np.int64)
+        self._min_s = np.array([z.min_inside_s for z in self.zones], dtype=np.float64) - TIME_TOLERANCE_S
         z = self.count
         self.inside: BoolArray = np.zeros((0, z), dtype=np.bool_)
         self._streak: IntArray = np.zeros((0, z), dtype=np.int64)
@@ -93,7 +101,7 @@ class ZoneRules:
         disagree = raw != inside
         new_streak = np.where(disagree, streak + 1, 0)
         streak_t = np.where(disagree & (streak == 0), t_s, self._streak_t[rows])
-        flip = new_streak >= self._min_frames[None, :]
+        flip = disagree & (t_s - streak_t >= self._min_s[None, :])
         out: list[ZoneTransition] = []
         if np.any(flip):
             enter_t = self._enter_t[rows]

@@ -220,3 +220,29 @@ def test_ground_plane_accuracy(pets09_dir: Path) -> None:
     assert acc.points_checked > 4000
     assert acc.median_m < 0.5
     assert acc.p95_m < 1.0
+
+
+def test_a_scene_file_with_frame_counts_is_converted_with_a_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Old scene files still load: frame counts become seconds at 7 fps, as the config service's stored
+    documents do, with a warning that names the new field."""
+    old = {
+        "detector": {"embed_every_n_frames": 5},
+        "zones": [{"name": "plaza", "polygon": [[0.6, 0.2], [0.9, 0.2], [0.9, 0.8]], "min_frames_inside": 3}],
+    }
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(old), encoding="utf-8")
+    with caplog.at_level("WARNING", logger="campus_tools.scene"):
+        cfg = load_scene(path)
+    assert cfg.detector.embed_every_s == 0.643
+    assert cfg.zones[0].min_inside_s == 0.214
+    warned = [r.getMessage() for r in caplog.records]
+    assert any("detector.embed_every_s" in m and str(path) in m for m in warned), warned
+    assert any("zones.0.min_inside_s" in m for m in warned), warned
+    # a file with the new fields loads without a word
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="campus_tools.scene"):
+        load_scene_values = parse_scene({"zones": SCENE["zones"]})
+    assert load_scene_values.zones[0].min_inside_s == 0.1
+    assert caplog.records == []

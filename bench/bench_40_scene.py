@@ -70,7 +70,8 @@ def _cost_config(rng: np.random.Generator) -> CameraConfig:
         cx, cy = rng.uniform(0.15, 0.85, 2)
         r = rng.uniform(0.05, 0.12)
         pts = [(cx + r * math.cos(a), cy + r * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 7)[:-1]]
-        zones.append(Zone(name=f"zone{i}", polygon=pts, capacity=5, density_limit_ppm2=1.0))
+        # 0.2 s: 3 frames at this run's 10 fps, the workload of the runs before the hysteresis was in seconds
+        zones.append(Zone(name=f"zone{i}", polygon=pts, capacity=5, density_limit_ppm2=1.0, min_inside_s=0.2))
     lines = []
     for i in range(N_LINES):
         s = rng.uniform(0.05, 0.95, 2)

@@ -49,6 +49,7 @@ WAIT_MS = 45_000
 ZONE_CLICKS = ((0.30, 0.45), (0.70, 0.45), (0.75, 0.80), (0.25, 0.80))
 ZONE_NAME = "plaza"
 ZONE_CAPACITY = 3
+ZONE_MIN_INSIDE_S = 0.5  # the zone hysteresis, set in the zone's properties
 PEOPLE_IN_ZONE = 4
 #: cam2 runs no tracker: the test publishes its occupancy (a crowded zone) itself.
 CAM2_OFFSET_M = 36.0
@@ -232,6 +233,7 @@ def test_admin_app_end_to_end(
         )
         page.fill("#prop-name", ZONE_NAME)
         page.get_by_label("Capacity (people, empty: none)").fill(str(ZONE_CAPACITY))
+        page.get_by_label("Seconds inside / outside before it counts").fill(str(ZONE_MIN_INSIDE_S))
         page.click("#save-drawing")
         page.locator("#revision").get_by_text(f"revision {head + 1}").wait_for()
         _shot(page, "editor.png")
@@ -239,6 +241,7 @@ def test_admin_app_end_to_end(
         zone = next(z for z in saved["zones"] if z["name"] == ZONE_NAME)
         assert len(zone["polygon"]) == len(ZONE_CLICKS)
         assert zone["capacity"] == ZONE_CAPACITY
+        assert zone["min_inside_s"] == ZONE_MIN_INSIDE_S
         for (x, y), (fx, fy) in zip(zone["polygon"], ZONE_CLICKS, strict=True):
             assert abs(x - fx) < 0.01
             assert abs(y - fy) < 0.01

@@ -299,7 +299,7 @@ export async function editorPage(main, cameraId) {
         textField('Inside name', item.inside_name ?? 'inside', (v) => { item.inside_name = v; }),
         textField('Outside name', item.outside_name ?? 'outside', (v) => { item.outside_name = v; }),
         textField('Capacity (people, empty: none)', item.capacity ?? '', (v) => { item.capacity = v === '' ? null : Number(v); }, { type: 'number', min: 1 }),
-        textField('Count entering/leaving after (seconds seen inside/outside)', item.min_inside_s ?? 0.25, (v) => { if (v === '') delete item.min_inside_s; else item.min_inside_s = Number(v); }, { type: 'number', min: 0, step: 0.05, id: 'prop-min-inside' }),
+        textField('Seconds inside / outside before it counts', item.min_inside_s ?? 0.25, (v) => { if (v === '') delete item.min_inside_s; else item.min_inside_s = Number(v); }, { type: 'number', min: 0, step: 0.05 }),
       );
     }
     if (sel.kind === 'lines') {

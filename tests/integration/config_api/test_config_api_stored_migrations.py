@@ -13,6 +13,7 @@ import sqlalchemy as sa
 from alembic import command
 from alembic.config import Config
 from campus_config_api.adapters.store import MIGRATIONS_DIR, ConfigStore, make_engine, migrate
+from campus_config_api.core.doc_migrations import embed_frames_to_s, zone_frames_to_s
 from campus_shared.config import CameraConfig
 from sqlalchemy.engine import Connection
 
@@ -33,7 +34,12 @@ def _upgrade_to(revision: str) -> Any:
 
 
 def _old_document(revision: int, **fields: Any) -> dict[str, Any]:
+    """A document as stored before issues 14 and 15: frame counts where the settings are seconds now."""
     doc = CameraConfig(camera_id="cam1", name="Gate", area="North", revision=revision).model_dump(mode="json")
+    doc["detector"] = {k: v for k, v in doc["detector"].items() if k != "embed_every_s"}
+    doc["detector"]["embed_every_n_frames"] = 10
+    triangle = [[0.1, 0.1], [0.9, 0.1], [0.9, 0.9]]
+    doc["zones"] = [{"name": "plaza", "polygon": triangle, "min_frames_inside": 7}]
     return {**doc, **fields}
 
 
@@ -104,6 +110,11 @@ async def test_stored_documents_and_audit_rows_are_migrated(database_url: str) -
     assert head.detector.classes == CameraConfig(camera_id="cam1", name="x").detector.classes
     assert head.detector.conf_thres == 0.3
     assert head.area == "North"
+    # frame counts -> seconds at 7 fps (doc_migrations.frame_counts_to_seconds)
+    for config in (head, old):
+        assert config.detector.embed_every_s == embed_frames_to_s(10) == 1.357
+        assert config.zones[0].min_inside_s == zone_frames_to_s(7) == 0.786
+    assert "min_frames_inside" not in " ".join(raw[:2])
     assert PASSWORD not in str([r.diff for r in rows])
     assert len(rows) == 2
     assert PASSWORD not in " ".join(raw)

@@ -259,6 +259,15 @@ class TrackerSettings(_Strict):
     low_match_lost: bool | None = Field(
         None, description="low-score detections may also recover lost tracks (ByteTrack: tracked ones only)"
     )
+    observation_recovery: bool | None = Field(
+        None, description="OC-SORT OCR: unmatched tracks matched on their last observed box (off by default)"
+    )
+    ocr_match_thresh: Annotated[float, Field(gt=0.0, le=1.0)] | None = Field(
+        None, description="OCR's gate on 1 - IoU with the last observed box"
+    )
+    observation_reupdate: bool | None = Field(
+        None, description="OC-SORT ORU: re-run the Kalman filter along the gap on re-association (off)"
+    )
 
     @model_validator(mode="after")
     def _low_below_high(self) -> Self:

@@ -52,6 +52,9 @@ _SETTINGS = st.fixed_dictionaries(
         "motion_min_pairs": st.floats(1.0, 1000.0),
         "lost_expand_per_s": st.floats(0.0, 10.0),
         "low_match_lost": st.booleans(),
+        "observation_recovery": st.booleans(),
+        "ocr_match_thresh": st.floats(0.0, 1.0),
+        "observation_reupdate": st.booleans(),
         "std_weight_position": st.floats(0.0, bounds.MAX_KALMAN_WEIGHT),
         "appearance_weight": _UNIT,
         "appearance_thresh": st.floats(0.0, 2.0),
@@ -78,3 +81,16 @@ def test_the_lost_track_options_are_validated_with_their_field() -> None:
     cfg = tracker_config_from(TrackerSettings(lost_expand_per_s=0.2, low_match_lost=True))
     assert (cfg.lost_expand_per_s, cfg.low_match_lost) == (0.2, True)
     assert (TrackerConfig().lost_expand_per_s, TrackerConfig().low_match_lost) == (0.0, False)  # both off
+
+
+def test_the_observation_centric_options_are_validated_with_their_field() -> None:
+    with pytest.raises(ValueError, match="ocr_match_thresh"):
+        CameraConfig(camera_id="c", name="n", tracker={"ocr_match_thresh": 0.0})
+    with pytest.raises(ValueError, match="observation_reupdate"):
+        CameraConfig(camera_id="c", name="n", tracker={"observation_reupdate": "yes please"})
+    cfg = tracker_config_from(
+        TrackerSettings(observation_recovery=True, ocr_match_thresh=0.8, observation_reupdate=True)
+    )
+    assert (cfg.observation_recovery, cfg.ocr_match_thresh, cfg.observation_reupdate) == (True, 0.8, True)
+    core = TrackerConfig()
+    assert (core.observation_recovery, core.observation_reupdate) == (False, False)  # both off

@@ -439,3 +439,55 @@ def test_low_match_lost_lets_a_low_score_detection_recover_a_lost_track() -> Non
     assert all(len(s) == 0 for s in bytetrack_rule[11:])  # a low score neither recovers nor starts a track
     assert all(s.track_ids.tolist() == [1] for s in recovered[11:])
     assert recovered[11].scores.tolist() == [0.3]
+
+
+def test_observation_recovery_finds_a_lost_track_at_its_last_observed_box() -> None:
+    frames = _stop_behind_occluder(10)  # re-appears where it vanished; the prediction walked ~40 px on
+    plain = run(frames, TrackerConfig(observation_recovery=False))
+    ocr = run(frames, TrackerConfig(observation_recovery=True))
+    assert {int(i) for s in plain for i in s.track_ids} == {1, 2}
+    assert {int(i) for s in ocr for i in s.track_ids} == {1}
+    assert ocr[20].track_ids.tolist() == [1]  # on the very frame it re-appears
+    # the gate: a detection behind the last observed box, overlapping it too little, is not taken
+    far = frames[:20] + [[(box(136 - 30, 200), 0.9)] for _ in range(5)]
+    assert {int(i) for s in run(far, TrackerConfig(observation_recovery=True)) for i in s.track_ids} == {1, 2}
+    with pytest.raises(TrackerConfigError, match="ocr_match_thresh"):
+        TrackerConfig(ocr_match_thresh=0.0)
+
+
+def test_observation_recovery_leaves_the_stages_before_it_alone() -> None:
+    # two walkers tracked without a gap: OCR has nothing left to recover, the result is the plain one
+    frames = [[(box(100 + 4 * t, 200), 0.9), (box(400 - 4 * t, 200), 0.8)] for t in range(30)]
+    plain = run(frames, TrackerConfig())
+    ocr = run(frames, TrackerConfig(observation_recovery=True, observation_reupdate=True))
+    assert [s.track_ids.tolist() for s in ocr] == [s.track_ids.tolist() for s in plain]
+    assert all(np.array_equal(a.boxes_xyxy, b.boxes_xyxy) for a, b in zip(ocr, plain, strict=True))
+
+
+def _speeds_up_behind_occluder() -> list[list[tuple[list[float], float]]]:
+    """A walker at 2 px/frame for 15 frames, hidden for 5, then 6 px/frame: it re-appears 24 px ahead of
+    the constant-velocity prediction (still overlapping it) and keeps its new pace."""
+    frames: list[list[tuple[list[float], float]]] = [[(box(100 + 2 * t, 200), 0.9)] for t in range(15)]
+    frames += [[] for _ in range(5)]
+    frames += [[(box(128 + 6 * (t - 14), 200), 0.9)] for t in range(20, 30)]
+    return frames
+
+
+def test_observation_reupdate_is_the_filter_run_along_the_straight_gap() -> None:
+    frames = _speeds_up_behind_occluder()
+    oru = run(frames, TrackerConfig(observation_reupdate=True))
+    plain = run(frames, TrackerConfig(observation_reupdate=False))
+    # the same stream with the gap filled by virtual observations on the straight line from the last one
+    # (frame 14, x 128) to the new one (frame 20, x 164): what ORU promises to have run
+    filled = [*frames[:15], *[[(box(128 + 6 * (t - 14), 200), 0.9)] for t in range(15, 20)], *frames[20:]]
+    reference = run(filled, TrackerConfig())
+    assert all(s.track_ids.tolist() == [1] for s in oru[20:])
+    for k in range(20, 30):
+        assert np.allclose(oru[k].boxes_xyxy, reference[k].boxes_xyxy)
+    assert not all(np.allclose(plain[k].boxes_xyxy, reference[k].boxes_xyxy) for k in range(20, 30))
+    # a track matched in the frame right after its last one is not re-run (no gap): same as without ORU
+    steady = [[(box(100 + 4 * t, 200), 0.9)] for t in range(20)]
+    assert all(
+        np.array_equal(a.boxes_xyxy, b.boxes_xyxy)
+        for a, b in zip(run(steady, TrackerConfig(observation_reupdate=True)), run(steady), strict=True)
+    )

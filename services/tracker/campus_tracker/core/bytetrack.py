@@ -41,7 +41,11 @@ _STATUS = 21  # _NEW / _TRACKED / _LOST
 _START = 22  # frame of the first detection
 _LAST = 23  # last frame matched
 _HITS = 24  # frames matched
-_NCOL = 25
+_OBS = slice(25, 29)  # the last matched detection cx, cy, w, h (OC-SORT's last observation)
+_FROZEN = slice(29, 49)  # the Kalman mean and covariance (columns 0-19) right after the last correction
+_FMEAN = slice(29, 37)  # ... its mean
+_FCOV = slice(37, 49)  # ... its covariance
+_NCOL = 49
 
 #: Embedding rows with a norm below this count as "no embedding".
 _EMB_MIN_NORM = 1e-6
@@ -313,7 +317,7 @@ class ByteTracker:
             iou_all = self._compensate_motion(tab, status, boxes, scores_a, iou_all)
         if self.config.lost_expand_per_s > 0.0 and boxes.shape[0]:
             self._buffer_lost(tab, status, boxes, iou_all, frame)
-        matched_det, left_hi = self._associate(status, iou_all, scores_a, emb)
+        matched_det, left_hi = self._associate(tab, status, iou_all, boxes, scores_a, emb)
 
         matched = matched_det >= 0
         m_idx = matched.nonzero()[0]
@@ -364,6 +368,12 @@ class ByteTracker:
             w_mean, w_cov = kalman.warp(mean, cov, warp)
             mean[...] = w_mean
             cov[...] = w_cov
+            # the last observation and the state saved with it move with the image too (OCR, ORU)
+            f_mean, f_cov = kalman.warp(tab[:, _FMEAN], tab[:, _FCOV].reshape(-1, 3, 4), warp)
+            tab[:, _FMEAN] = f_mean
+            tab[:, _FCOV] = f_cov.reshape(-1, 12)
+            obs = np.concatenate([tab[:, _OBS], np.zeros((tab.shape[0], 4))], axis=1)
+            tab[:, _OBS] = kalman.warp(obs, np.zeros((tab.shape[0], 3, 4)), warp)[0][:, :4]
         return tab, iou_xyxy(kalman.cxcywh_to_xyxy(mean), boxes, area_a=tab[:, 2] * tab[:, 3])
 
     def _compensate_motion(
@@ -371,7 +381,8 @@ class ByteTracker:
     ) -> FloatArray:
         """Camera motion from the detections alone (``motion_compensation``): the tracks tracked last frame
         matched to the high-score detections on IoU; when enough pairs matched, their median centre residual
-        shifts every prediction in ``tab`` (in place) -> the IoU matrix of the shifted predictions."""
+        shifts every prediction in ``tab`` (in place), and each track's last observation with it -> the IoU
+        matrix of the shifted predictions."""
         cfg = self.config
         rows = (status == _TRACKED).nonzero()[0]
         hi = (scores >= cfg.track_high_thresh).nonzero()[0]
@@ -381,7 +392,10 @@ class ByteTracker:
         if probe.rows.size < cfg.motion_min_pairs:
             return iou_all
         residual = kalman.xyxy_to_cxcywh(boxes[hi[probe.cols]])[:, :2] - tab[rows[probe.rows], 0:2]
-        tab[:, 0:2] += _column_medians(residual)
+        shift = _column_medians(residual)
+        tab[:, 0:2] += shift
+        tab[:, 25:27] += shift  # the last observation (OCR) and the state saved with it (ORU) move too
+        tab[:, 29:31] += shift
         return iou_xyxy(kalman.cxcywh_to_xyxy(tab[:, _MEAN]), boxes, area_a=tab[:, 2] * tab[:, 3])
 
     def _buffer_lost(
@@ -411,10 +425,16 @@ class ByteTracker:
         iou_all[rows] = inter / np.maximum(union, 1e-9)
 
     def _associate(
-        self, status: FloatArray, iou_all: FloatArray, scores: FloatArray, emb: FloatArray | None
+        self,
+        tab: FloatArray,
+        status: FloatArray,
+        iou_all: FloatArray,
+        boxes: FloatArray,
+        scores: FloatArray,
+        emb: FloatArray | None,
     ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
-        """The three association stages -> each track's matched detection (``-1``: none) and the high-score
-        detections nobody took (ascending)."""
+        """The association stages (high, low, optionally OCR, tentative) -> each track's matched detection
+        (``-1``: none) and the high-score detections nobody took (ascending)."""
         cfg = self.config
         n_trk, n_det = status.shape[0], scores.shape[0]
         hi_idx, lo_idx = split_by_score(scores, cfg.track_high_thresh, cfg.track_low_thresh)
@@ -437,6 +457,13 @@ class ByteTracker:
             if rem.size:
                 rows, took = self._match_low(rem, lo_idx, iou_all, veto_emb)
                 matched_det[rows] = took
+        if cfg.observation_recovery and left_hi.size and pool.size:
+            rem = ((matched_det < 0) & ~is_new).nonzero()[0]
+            if rem.size:
+                rows, took = self._match_observed(tab, rem, left_hi, boxes, veto_emb)
+                if rows.size:
+                    matched_det[rows] = took
+                    left_hi = _without(left_hi, took, n_det)
         if left_hi.size and pool.size != n_trk:
             rows, took = self._match_tentative(is_new.nonzero()[0], left_hi, iou_all, scores, veto_emb)
             if rows.size:
@@ -475,6 +502,23 @@ class ByteTracker:
         a2 = assign(cost2, self.config.low_match_thresh)
         return rem[a2.rows], lo_idx[a2.cols]
 
+    def _match_observed(
+        self,
+        tab: FloatArray,
+        rem: IndexArray,
+        left_hi: IndexArray,
+        boxes: FloatArray,
+        veto_emb: FloatArray | None,
+    ) -> tuple[IndexArray, IndexArray]:
+        """OCR (``observation_recovery``): confirmed tracks still unmatched against the high-score detections
+        left over, on plain IoU with each track's last observed box (and the appearance veto) -> matched
+        (track rows, detection indices)."""
+        cost = 1.0 - iou_xyxy(kalman.cxcywh_to_xyxy(tab[rem, _OBS]), boxes[left_hi])
+        if veto_emb is not None:
+            cost = self._appearance_cost(cost, rem, left_hi, veto_emb, blend=False)
+        a = assign(cost, self.config.ocr_match_thresh)
+        return rem[a.rows], left_hi[a.cols]
+
     def _match_tentative(
         self,
         tentative: IndexArray,
@@ -502,19 +546,41 @@ class ByteTracker:
         sub = tab[m_idx]
         started: list[int] = []
         if m_idx.size:
-            kalman.update_into(
-                sub[:, _MEAN],
-                sub[:, _COV].reshape(-1, 3, 4),
-                kalman.xyxy_to_cxcywh(det_xyxy),
-                det_scores,
-                self._kf,
-            )
+            z = kalman.xyxy_to_cxcywh(det_xyxy)
+            if self.config.observation_reupdate:
+                self._reupdate(sub, z, det_scores, frame)
+            kalman.update_into(sub[:, _MEAN], sub[:, _COV].reshape(-1, 3, 4), z, det_scores, self._kf)
+            sub[:, _OBS] = z
+            sub[:, _FROZEN] = sub[:, 0:20]
             started = self._confirm(sub, (sub[:, _STATUS] == _NEW).nonzero()[0].tolist())
             sub[:, _STATUS] = _TRACKED
             sub[:, _LAST] = frame
             sub[:, _HITS] += 1.0
             tab[m_idx] = sub
         return sub, started
+
+    def _reupdate(self, sub: FloatArray, z: FloatArray, scores: FloatArray, frame: int) -> None:
+        """ORU (``observation_reupdate``): the rows of ``sub`` (matched tracks, in place) that were lost for
+        ``k > 1`` frames restart from the Kalman state saved at their last observation and run ``k - 1``
+        predict + update steps on virtual observations on the straight line from that observation to ``z``,
+        then one predict to this frame; the caller's update with ``z`` itself follows."""
+        gap = frame - sub[:, _LAST]
+        rows = ((sub[:, _STATUS] == _LOST) & (gap > 1.0)).nonzero()[0]
+        if not rows.size:
+            return
+        mean = sub[rows, _FMEAN]
+        cov = sub[rows, _FCOV].reshape(-1, 3, 4)
+        start, step_z, gaps, sc = sub[rows, _OBS], z[rows] - sub[rows, _OBS], gap[rows], scores[rows]
+        for step in range(1, int(gaps.max())):
+            act = (gaps > step).nonzero()[0]  # the tracks whose gap still has a virtual frame at this step
+            m, c = mean[act], cov[act]
+            kalman.predict_into(m, c, self._kf)
+            virtual = start[act] + step_z[act] * (step / gaps[act])[:, None]
+            kalman.update_into(m, c, virtual, sc[act], self._kf)
+            mean[act], cov[act] = m, c
+        kalman.predict_into(mean, cov, self._kf)
+        sub[rows, _MEAN] = mean
+        sub[rows, _COV] = cov.reshape(-1, 12)
 
     def _confirm(self, rows: FloatArray, which: Iterable[int]) -> list[int]:
         """New ids for the rows ``which`` of (part of) a track table, in place, in that order -> the ids."""
@@ -572,6 +638,8 @@ class ByteTracker:
         btab = np.zeros((n_new, _NCOL))
         btab[:, _MEAN] = b_mean
         btab[:, _COV] = b_cov.reshape(n_new, 12)
+        btab[:, _OBS] = b_mean[:, :4]
+        btab[:, _FROZEN] = btab[:, 0:20]
         btab[:, _ID] = -1.0
         btab[:, _STATUS] = _NEW
         btab[:, _START] = frame

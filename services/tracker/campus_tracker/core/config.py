@@ -109,6 +109,21 @@ class TrackerConfig:
     #: Let the second (low-score) stage also recover lost tracks, not only the tracks tracked last frame
     #: (ByteTrack's rule): a person coming out of an occlusion often scores low for a frame or two.
     low_match_lost: bool = False
+    #: OC-SORT's observation-centric recovery (OCR, Cao et al. 2023), off by default: after the high- and
+    #: low-score stages, the confirmed tracks still unmatched are matched to the high-score detections left
+    #: over on the IoU of their last *observed* box instead of their Kalman prediction (plain IoU, gated at
+    #: ``ocr_match_thresh``). A person who stopped or slowed behind an occluder, while the prediction walked
+    #: on, is still found where they were last seen. Before the tentative stage, so a confirmed track has
+    #: the first claim on what is left.
+    observation_recovery: bool = False
+    #: OCR's gate on ``1 - IoU`` with the last observed box (OC-SORT's IoU 0.3 is 0.7).
+    ocr_match_thresh: float = 0.7
+    #: OC-SORT's observation-centric re-update (ORU), off by default: when a lost track is matched again
+    #: after a gap of ``k`` frames, its Kalman filter is re-run from its state at its last observation along
+    #: a virtual straight trajectory from that observation to the new one (one predict and one update per
+    #: frame of the gap), so afterwards its velocity is the one the person moved at, not the one the
+    #: prediction drifted on. Per frame of the gap, so it holds at any frame rate.
+    observation_reupdate: bool = False
 
     def __post_init__(self) -> None:
         for name in (
@@ -127,7 +142,13 @@ class TrackerConfig:
                 f"track_low_thresh: must not exceed track_high_thresh ({self.track_high_thresh!r}), "
                 f"got {self.track_low_thresh!r}"
             )
-        for name in ("match_thresh", "low_match_thresh", "unconfirmed_match_thresh", "duplicate_iou_thresh"):
+        for name in (
+            "match_thresh",
+            "low_match_thresh",
+            "unconfirmed_match_thresh",
+            "duplicate_iou_thresh",
+            "ocr_match_thresh",
+        ):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise TrackerConfigError(f"{name}: must be in (0, 1], got {value!r}")

@@ -45,7 +45,8 @@ _OBS = slice(25, 29)  # the last matched detection cx, cy, w, h (OC-SORT's last 
 _FROZEN = slice(29, 49)  # the Kalman mean and covariance (columns 0-19) right after the last correction
 _FMEAN = slice(29, 37)  # ... its mean
 _FCOV = slice(37, 49)  # ... its covariance
-_NCOL = 49
+_NCOL = 25  # the table without the observation columns (kept only when OCR or ORU is on)
+_NCOL_OBSERVED = 49
 
 #: Embedding rows with a norm below this count as "no embedding".
 _EMB_MIN_NORM = 1e-6
@@ -192,7 +193,9 @@ class ByteTracker:
         self._kf = kalman.KalmanParams(std_position, std_velocity, config.nsa_kalman)
         self._frame = 0
         self._min_area = 0.0  # min_box_frac times the frame area of the current frame
-        self._tab: FloatArray = np.zeros((0, _NCOL))
+        #: Whether the table keeps each track's last observation and its state (OCR, ORU need them).
+        self._observed = config.observation_recovery or config.observation_reupdate
+        self._tab: FloatArray = np.zeros((0, _NCOL_OBSERVED if self._observed else _NCOL))
         self._emb: FloatArray | None = None
 
     @property
@@ -368,6 +371,7 @@ class ByteTracker:
             w_mean, w_cov = kalman.warp(mean, cov, warp)
             mean[...] = w_mean
             cov[...] = w_cov
+        if warp is not None and tab.shape[0] and self._observed:
             # the last observation and the state saved with it move with the image too (OCR, ORU)
             f_mean, f_cov = kalman.warp(tab[:, _FMEAN], tab[:, _FCOV].reshape(-1, 3, 4), warp)
             tab[:, _FMEAN] = f_mean
@@ -394,8 +398,9 @@ class ByteTracker:
         residual = kalman.xyxy_to_cxcywh(boxes[hi[probe.cols]])[:, :2] - tab[rows[probe.rows], 0:2]
         shift = _column_medians(residual)
         tab[:, 0:2] += shift
-        tab[:, 25:27] += shift  # the last observation (OCR) and the state saved with it (ORU) move too
-        tab[:, 29:31] += shift
+        if self._observed:  # the last observation (OCR) and the state saved with it (ORU) move too
+            tab[:, 25:27] += shift
+            tab[:, 29:31] += shift
         return iou_xyxy(kalman.cxcywh_to_xyxy(tab[:, _MEAN]), boxes, area_a=tab[:, 2] * tab[:, 3])
 
     def _buffer_lost(
@@ -550,8 +555,9 @@ class ByteTracker:
             if self.config.observation_reupdate:
                 self._reupdate(sub, z, det_scores, frame)
             kalman.update_into(sub[:, _MEAN], sub[:, _COV].reshape(-1, 3, 4), z, det_scores, self._kf)
-            sub[:, _OBS] = z
-            sub[:, _FROZEN] = sub[:, 0:20]
+            if self._observed:
+                sub[:, _OBS] = z
+                sub[:, _FROZEN] = sub[:, 0:20]
             started = self._confirm(sub, (sub[:, _STATUS] == _NEW).nonzero()[0].tolist())
             sub[:, _STATUS] = _TRACKED
             sub[:, _LAST] = frame
@@ -635,11 +641,12 @@ class ByteTracker:
         """Table rows of new tentative tracks at (B, 4) ``x1,y1,x2,y2`` boxes."""
         n_new = boxes.shape[0]
         b_mean, b_cov = kalman.initiate(kalman.xyxy_to_cxcywh(boxes), self._kf)
-        btab = np.zeros((n_new, _NCOL))
+        btab = np.zeros((n_new, self._tab.shape[1]))
         btab[:, _MEAN] = b_mean
         btab[:, _COV] = b_cov.reshape(n_new, 12)
-        btab[:, _OBS] = b_mean[:, :4]
-        btab[:, _FROZEN] = btab[:, 0:20]
+        if self._observed:
+            btab[:, _OBS] = b_mean[:, :4]
+            btab[:, _FROZEN] = btab[:, 0:20]
         btab[:, _ID] = -1.0
         btab[:, _STATUS] = _NEW
         btab[:, _START] = frame

@@ -491,3 +491,20 @@ def test_observation_reupdate_is_the_filter_run_along_the_straight_gap() -> None
         np.array_equal(a.boxes_xyxy, b.boxes_xyxy)
         for a, b in zip(run(steady, TrackerConfig(observation_reupdate=True)), run(steady), strict=True)
     )
+
+
+def test_the_last_observation_moves_with_the_warp() -> None:
+    # the walker of _stop_behind_occluder stops behind the occluder while the camera pans 10 px per frame:
+    # it re-appears 100 px from where it was last seen, 40 px (a box width) short of the prediction
+    frames = _stop_behind_occluder(10)[:20] + [[(box(236, 200), 0.9)] for _ in range(5)]
+    pan = np.array([[1.0, 0.0, 10.0], [0.0, 1.0, 0.0]])
+    warps: list[FloatArray | None] = [None] * 10 + [pan] * 10 + [None] * 5
+    plain = run(frames, TrackerConfig(), warps=warps)
+    for cfg in (
+        TrackerConfig(observation_recovery=True),
+        TrackerConfig(observation_recovery=True, observation_reupdate=True),
+    ):
+        steps = run(frames, cfg, warps=warps)
+        assert {int(i) for s in steps for i in s.track_ids} == {1}
+        assert steps[20].track_ids.tolist() == [1]
+    assert {int(i) for s in plain for i in s.track_ids} == {1, 2}

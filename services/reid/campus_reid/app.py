@@ -121,6 +121,7 @@ METRICS = MetricSpecs(
         "lease_granted_late": counter("waiting entries granted their identity when its holder ended"),
         "lease_lapsed": counter("waiting entries granted their identity when its holder's lease lapsed"),
         "lease_exit_conflicts": counter("exits whose identity another live track already held"),
+        "lease_queued": counter("entries of a track already waiting for an identity (they claimed nothing)"),
     },
     per_camera={
         "handoffs_rate_limited": counter("handoffs refused by the per-camera rate limit"),
